@@ -1,0 +1,239 @@
+"""The primary equilibrium branch in δ and its saddle-node (fold): the critical steering angle δ_c.
+
+The primary equilibrium is the stable one at the origin-side of the δ = 0 phase portrait
+(spec/model.md §5). It is followed in δ by pseudo-arclength continuation in (β_r, r, δ): a predictor
+along the tangent of the solution curve and a Newton corrector on the hyperplane normal to it, so the
+path goes round a fold instead of jumping to another branch. A fold shows as the δ-component of the
+tangent changing sign; it is then solved exactly from f = 0, det J = 0. Only a fold reached while the
+branch is a stable node/focus, whose other eigenvalue is negative (a stable equilibrium meeting a
+saddle), counts as δ_c; a loss of stability of another kind (trace crossing zero: Hopf; a determinant
+sign change without a fold) ends the search with `OTHER_EVENT`, and a branch that reaches `delta_max`
+or leaves the window without a fold gives `NO_FOLD`. In both cases δ_c is NaN.
+
+Gradients of δ_c and of the fold point follow from the implicit function theorem applied to the
+fold system (one Newton step from the stop-gradient solution), not from the continuation loop.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._batch import cast_floats, flatten_conditions, unflatten_leading
+from .equilibria import DEFAULT_WINDOW, implicit_root, newton, solve_small, tolerance
+from .params import Condition
+
+SADDLE_NODE, NO_FOLD, OTHER_EVENT, FAILED = 0, 1, 2, 3
+"""Outcome of following the primary branch: fold of a stable node with a saddle (δ_c found); no
+fold up to `delta_max` or the window edge; the branch lost stability another way first (Hopf, or the
+δ = 0 equilibrium is not stable); the continuation failed to converge."""
+_RUNNING, _REACHED = -1, 4
+
+DEFAULT_DELTA_MAX = 0.35
+"""Default end of the δ search, rad (≈ 20°)."""
+
+
+class CriticalSteering(eqx.Module):
+    """Result of `critical_steering_info` (leading axes = the condition's batch shape).
+
+    - `delta_c`: steering angle of the saddle-node, rad (NaN unless `event == SADDLE_NODE`).
+    - `point`: (β_r, r) of the fold, (..., 2) (NaN unless a saddle-node).
+    - `event`: int8 code, one of SADDLE_NODE, NO_FOLD, OTHER_EVENT, FAILED.
+    - `delta_end`: the δ where the continuation stopped, rad.
+    """
+
+    delta_c: jax.Array
+    point: jax.Array
+    event: jax.Array
+    delta_end: jax.Array
+
+
+def _with_delta(cond, delta):
+    return eqx.tree_at(lambda c: c.delta, cond, delta)
+
+
+def _trace_det(J):
+    return J[0, 0] + J[1, 1], J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+
+
+def _follow(model, cond, side, target, window, max_steps, h_max):
+    """Follow the primary branch from δ = 0 towards δ = target (side = ±1).
+
+    Returns (status, z_before, z_after): the last two points (β_r, r, δ) on the branch.
+    """
+    dtype = jnp.result_type(cond.vx)
+    tol = tolerance(dtype)
+    F = lambda z: model.rhs(z[:2], _with_delta(cond, z[2]))
+    (b0, b1), (r0, r1) = window
+
+    def tangent(z, t_prev):
+        A = jax.jacfwd(F)(z)
+        t = jnp.cross(A[0], A[1])
+        t = t / jnp.linalg.norm(t)
+        return jnp.where(jnp.dot(t, t_prev) < 0, -t, t)
+
+    x0 = newton(lambda x: F(jnp.concatenate([x, jnp.zeros(1, dtype)])), jnp.zeros(2, dtype), 30,
+                jnp.array([0.05, 0.15], dtype))
+    z0 = jnp.concatenate([x0, jnp.zeros(1, dtype)])
+    tr0, det0 = _trace_det(jax.jacfwd(F)(z0)[:, :2])
+    start_ok = (jnp.max(jnp.abs(F(z0))) < tol) & (tr0 < 0) & (det0 > 0)
+    t0 = tangent(z0, jnp.array([0.0, 0.0, side], dtype))
+    status0 = jnp.where(start_ok, _RUNNING, OTHER_EVENT)
+    h_min, h_fold = 1e-9, 1e-7
+
+    def cond_fn(s):
+        return (s[4] == _RUNNING) & (s[5] < max_steps)
+
+    def body(s):
+        z, t, h, z_prev, status, step = s
+        zp = z + h * t
+
+        def corr(_, w):
+            G = lambda w: jnp.concatenate([F(w), jnp.dot(t, w - zp)[None]])
+            return w - solve_small(jax.jacfwd(G)(w), G(w))
+
+        w = jax.lax.fori_loop(0, 8, corr, zp)
+        ok = (jnp.all(jnp.isfinite(w)) & (jnp.max(jnp.abs(F(w))) < tol)
+              & (jnp.linalg.norm(w - zp) < 0.5 * h))
+        tn = tangent(w, t)
+        tr, det = _trace_det(jax.jacfwd(F)(w)[:, :2])
+        folded = tn[2] * side < 0
+        lost = ~folded & ((tr >= 0) | (det <= 0))
+        reached = (w[2] - target) * side >= 0
+        outside = (w[0] < b0) | (w[0] > b1) | (w[1] < r0) | (w[1] > r1)
+        new_status = jnp.where(folded, SADDLE_NODE, jnp.where(
+            lost, OTHER_EVENT, jnp.where(reached, _REACHED, jnp.where(outside, NO_FOLD, _RUNNING))))
+        # a step across the fold is retaken shorter until it is tiny, so the branch is followed
+        # right up to δ_c and a target just below δ_c is reached, not jumped over
+        ok = ok & ~(folded & (h > h_fold))
+        h_fail = 0.5 * h
+        status_fail = jnp.where((h_fail < h_min) & ~folded, FAILED, _RUNNING)
+        return (jnp.where(ok, w, z), jnp.where(ok, tn, t), jnp.where(ok, jnp.minimum(1.5 * h, h_max), h_fail),
+                jnp.where(ok, z, z_prev), jnp.where(ok, new_status, status_fail), step + 1)
+
+    init = (z0, t0, jnp.asarray(0.25 * h_max, dtype), z0, status0, jnp.asarray(0))
+    z, _, _, z_prev, status, step = jax.lax.while_loop(cond_fn, body, init)
+    status = jnp.where(status == _RUNNING, jnp.where(step >= max_steps, NO_FOLD, FAILED), status)
+    return status, z_prev, z
+
+
+def _fold_system(model, cond):
+    """H(z) = (f(β_r, r; δ), det ∂f/∂x), zero at a fold, z = (β_r, r, δ)."""
+
+    def H(z):
+        c = _with_delta(cond, z[2])
+        J = jax.jacfwd(lambda x: model.rhs(x, c))(z[:2])
+        return jnp.concatenate([model.rhs(z[:2], c), (J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0])[None]])
+
+    return H
+
+
+def _critical_single(model, cond, side, delta_max, window, max_steps, h_max):
+    dtype = jnp.result_type(cond.vx)
+    sg_model, sg_cond = jax.lax.stop_gradient((model, cond))
+    status, z_prev, z = _follow(sg_model, sg_cond, side, side * delta_max, window, max_steps, h_max)
+    status = jnp.where(status == _REACHED, NO_FOLD, status)
+    H = _fold_system(model, cond)
+    Hsg = _fold_system(sg_model, sg_cond)
+
+    def refine(_, w):
+        return w - solve_small(jax.jacfwd(Hsg)(w), Hsg(w))
+
+    w = jax.lax.fori_loop(0, 12, refine, 0.5 * (z_prev + z))
+    w = jnp.where(status == SADDLE_NODE, w, z)
+    # the fold must be a stable node meeting a saddle: its other eigenvalue (the trace) negative
+    c = _with_delta(sg_cond, w[2])
+    tr, _ = _trace_det(jax.jacfwd(lambda x: sg_model.rhs(x, c))(w[:2]))
+    converged = (jnp.max(jnp.abs(Hsg(w)[:2])) < tolerance(dtype)) & jnp.all(jnp.isfinite(w))
+    is_sn = status == SADDLE_NODE
+    status = jnp.where(is_sn & ~converged, FAILED, jnp.where(is_sn & (tr >= 0), OTHER_EVENT, status))
+    good = status == SADDLE_NODE
+    w = implicit_root(H, jnp.where(good, w, jnp.ones_like(w)))
+    nan = jnp.array(jnp.nan, dtype)
+    return CriticalSteering(delta_c=jnp.where(good, w[2], nan), point=jnp.where(good, w[:2], nan),
+                            event=status.astype(jnp.int8), delta_end=z[2])
+
+
+def _primary_single(model, cond, window, max_steps, h_max):
+    dtype = jnp.result_type(cond.vx)
+    sg_model, sg_cond = jax.lax.stop_gradient((model, cond))
+    side = jnp.where(sg_cond.delta < 0, -1.0, 1.0).astype(dtype)
+    status, z_prev, z = _follow(sg_model, sg_cond, side, sg_cond.delta, window, max_steps, h_max)
+    at_zero = sg_cond.delta == 0
+    # interpolate to the target δ between the last two branch points, then polish at δ
+    span = z[2] - z_prev[2]
+    frac = jnp.where(span != 0, (sg_cond.delta - z_prev[2]) / jnp.where(span != 0, span, 1.0), 1.0)
+    guess = z_prev[:2] + jnp.clip(frac, 0.0, 1.0) * (z[:2] - z_prev[:2])
+    f_sg = lambda x: sg_model.rhs(x, sg_cond)
+    x = newton(f_sg, guess, 8, jnp.array([0.05, 0.15], dtype))
+    J = jax.jacfwd(f_sg)(x)
+    tr, det = _trace_det(J)
+    stable = (tr < 0) & (det > 0) & (jnp.max(jnp.abs(f_sg(x))) < tolerance(dtype))
+    exists = ((status == _REACHED) | at_zero & (status != OTHER_EVENT)) & stable
+    x = implicit_root(lambda y: model.rhs(y, cond), jnp.where(exists, x, jnp.zeros_like(x)))
+    return jnp.where(exists, x, jnp.array(jnp.nan, dtype)), exists
+
+
+@functools.partial(jax.jit, static_argnames=("side", "window", "max_steps", "h_max"))
+def _critical_batched(model, flat, delta_max, side, window, max_steps, h_max):
+    return jax.vmap(lambda c: _critical_single(model, c, side, delta_max, window, max_steps, h_max))(flat)
+
+
+@functools.partial(jax.jit, static_argnames=("window", "max_steps", "h_max"))
+def _primary_batched(model, flat, window, max_steps, h_max):
+    return jax.vmap(lambda c: _primary_single(model, c, window, max_steps, h_max))(flat)
+
+
+def _prepare(model, cond, dtype):
+    if hasattr(model, "check_condition"):
+        model.check_condition(cond)
+    shape, flat = flatten_conditions(cond, dtype)
+    return shape, flat, cast_floats(model, flat.vx.dtype)
+
+
+def critical_steering_info(model, cond: Condition, *, side: int = 1, delta_max: float = DEFAULT_DELTA_MAX,
+                           window=DEFAULT_WINDOW, max_steps: int = 600, h_max: float = 0.02,
+                           dtype=None) -> CriticalSteering:
+    """Follow the primary branch from δ = 0 and locate its saddle-node; see the module docstring.
+
+    **Arguments:**
+    - `model`, `cond`: the model and condition(s); `cond.delta` is ignored.
+    - `side`: +1 for δ > 0 (the returned δ_c is positive), −1 for δ < 0 (δ_c negative).
+    - `delta_max`: |δ| where the search ends with `NO_FOLD`, rad.
+    - `window`: the analysis window; a branch leaving it ends with `NO_FOLD`.
+    - `max_steps`, `h_max`: continuation steps and largest arclength step (in (rad, rad/s, rad)).
+    """
+    if side not in (1, -1):
+        raise ValueError(f"side must be +1 or -1, got {side!r}")
+    if not delta_max > 0:
+        raise ValueError(f"delta_max must be > 0 rad, got {delta_max!r}")
+    shape, flat, model = _prepare(model, cond, dtype)
+    window = tuple(tuple(float(v) for v in w) for w in window)
+    out = _critical_batched(model, flat, jnp.asarray(delta_max, flat.vx.dtype), float(side), window,
+                            int(max_steps), float(h_max))
+    return unflatten_leading(out, shape)
+
+
+def critical_steering(model, cond: Condition, **kwargs):
+    """Critical steering angle δ_c, rad: the saddle-node of the primary branch (NaN if none).
+
+    Positive for the default `side=+1`; `cond.delta` is ignored; batched over `cond`. Keyword
+    arguments as for `critical_steering_info`, which also reports which event ended the search.
+    """
+    return critical_steering_info(model, cond, **kwargs).delta_c
+
+
+def primary_equilibrium(model, cond: Condition, *, window=DEFAULT_WINDOW, max_steps: int = 600,
+                        h_max: float = 0.02, dtype=None):
+    """The primary (continued-from-origin) stable equilibrium at `cond.delta`.
+
+    **Returns:** `(point, exists)`: (..., 2) (β_r, r) (NaN where it does not exist) and (...,) bool,
+    False past the fold δ_c or when the branch lost stability before reaching `cond.delta`.
+    """
+    shape, flat, model = _prepare(model, cond, dtype)
+    window = tuple(tuple(float(v) for v in w) for w in window)
+    out = _primary_batched(model, flat, window, int(max_steps), float(h_max))
+    return unflatten_leading(out, shape)
