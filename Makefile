@@ -1,0 +1,35 @@
+# pendjax: the two commands of the README are `make run` and `make test`.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+OUT    ?= out
+
+.PHONY: run test test-fast bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test,cluster,notebooks]'
+	touch $(STAMP)
+
+## run: set up, build the default atlas, print what it found and write the plots to $(OUT)/
+run: $(STAMP)
+	$(PY) scripts/main_job.py --out $(OUT)
+
+## test: set up and run the whole test suite
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+## test-fast: skip the tests marked slow
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
+
+## bench: the benchmarks of scripts/ (numbers go in the README)
+bench: $(STAMP)
+	$(PY) scripts/bench_equilibria.py
+	$(PY) scripts/bench_region.py
+	$(PY) scripts/bench_lookup.py
+
+clean:
+	rm -rf $(VENV) $(OUT) atlas/*.h5 atlas/*.h5.part

@@ -1,0 +1,59 @@
+"""Ready-made `RearSlipModel`s.
+
+The paper's Table I (friction) and Table II (Ford Explorer) values were not recovered; the numbers
+below are the documented substitutes of `../shared/spec/paper_equations.md` §4 ("substitute" marks
+each). `ford_explorer_paper()` (the preset calibrated to the paper's reported δ_c ≈ 3.3°) lives in
+`pendjax.calibrate` once that study has run.
+"""
+
+from __future__ import annotations
+
+from .dynamics import RearSlipModel
+from .params import G, Vehicle
+from .tires import Fiala, HybridLuGre, Linear, MagicFormula
+
+EXPLORER_MASS = 2000.0
+"""kg, test vehicle with instruments (substitute, paper_equations.md §4 Table II)."""
+
+
+def ford_explorer_vehicle() -> Vehicle:
+    """1995–2002 Ford Explorer 4-door substitute values (paper_equations.md §4, Table II).
+
+    m = 2000 kg (substitute), l_f = 1.30 m, l_r = 1.55 m (substitute; ≈ 54 % front load),
+    I_z = m l_f l_r = 4030 kg m² (substitute, the paper's assumption behind (6)), h = 0.70 m,
+    T = 1.50 m, R_w = 0.36 m, I_w = 1.8 kg m² (all substitute).
+    """
+    lf, lr = 1.30, 1.55
+    return Vehicle(m=EXPLORER_MASS, Iz=EXPLORER_MASS * lf * lr, lf=lf, lr=lr, h=0.70, T=1.50,
+                   Rw=0.36, Iw=1.8)
+
+
+def explorer_tire(kind: str = "hybrid"):
+    """The substitute tire of one kind, matched to the hybrid model at the nominal load.
+
+    - `"hybrid"`: `HybridLuGre()` with the dry-asphalt substitute set of paper_equations.md §4
+      (σ0x = 150, σ0y = 100 1/m, μ_s = 1.2, μ_c = 0.8, v_s = 3.1 m/s, L = 0.20 m; F_n0 = m g/4).
+    - `"magic"`: `MagicFormula(B=8.7, C=1.9, E=0.97, mu=0.91, Bx=14.0, Cx=1.65, Ex=0.3)`:
+      substitute fitted by hand to the hybrid curves of §3.5 at F_n = F_n0 (C_α ≈ 15 F_n/rad,
+      peak F_y ≈ 0.91 F_n near 12°; C_s ≈ 21 F_n, peak F_x near s ≈ 0.12).
+    - `"fiala"`: `Fiala(C_alpha=15, mu=0.91)` per newton of load (same stiffness and peak).
+    - `"linear"`: `Linear(C_alpha=15, C_s=22)` per newton of load (same stiffness, no saturation).
+    """
+    if kind == "hybrid":
+        return HybridLuGre(Fn0=EXPLORER_MASS * G / 4)
+    if kind == "magic":
+        return MagicFormula(B=8.7, C=1.9, E=0.97, mu=0.91, Bx=14.0, Cx=1.65, Ex=0.3)
+    if kind == "fiala":
+        return Fiala(C_alpha=15.0, mu=0.91)
+    if kind == "linear":
+        return Linear(C_alpha=15.0, C_s=22.0)
+    raise ValueError(f"tire must be one of 'hybrid', 'magic', 'fiala', 'linear', got {kind!r}")
+
+
+TIRE_KINDS = ("hybrid", "magic", "fiala", "linear")
+
+
+def ford_explorer(tire: str = "hybrid") -> RearSlipModel:
+    """The Ford Explorer substitute with the same substitute tire on both axles (see above)."""
+    t = explorer_tire(tire)
+    return RearSlipModel(vehicle=ford_explorer_vehicle(), front=t, rear=t)
