@@ -130,15 +130,27 @@ def _single(model, cond, window, scan, max_points, iters):
     # brackets: sign changes of ṙ along the equilibrium curve, sampled over the β_r window
     bs = jnp.linspace(b0, b1, scan, dtype=dtype)
     gs = g(bs)
-    change = (jnp.sign(gs[:-1]) != jnp.sign(gs[1:])) | (gs[:-1] == 0)
+    # three-valued sign, g ≈ 0 to rounding counting as 0: a root on a sample is bracketed on both
+    # sides (deduplicated below), and an interval where g vanishes identically (e.g. two fully
+    # sliding Fiala axles: a continuum of equilibria) gives its two edges, symmetrically
+    band = 64 * jnp.finfo(dtype).eps * jnp.max(jnp.abs(gs))
+    sgn = jnp.where(jnp.abs(gs) <= band, 0, jnp.sign(gs))
+    change = sgn[:-1] != sgn[1:]
     idx = jnp.argsort(jnp.where(change, jnp.arange(scan - 1), scan))[:max_points]
     has = change[idx]
     beta = _bisect(g, bs[idx], bs[idx + 1], iters)
-    pts = model.equilibrium_curve(beta, cond)
-    pts = jax.vmap(lambda x: implicit_root(fun, x))(pts)
+    curve = model.equilibrium_curve(beta, cond)
+    polished = jax.vmap(lambda x: implicit_root(fun, x))(curve)
+    # keep the Newton polish only where it stays in the bracket (a singular Jacobian, i.e. a
+    # non-isolated equilibrium, would throw it away)
+    step = bs[1] - bs[0]
+    near = jnp.all(jnp.isfinite(polished), axis=-1) & (jnp.abs(polished[:, 0] - curve[:, 0]) <= step)
+    pts = jnp.where(near[:, None], polished, curve)
     res = jnp.max(jnp.abs(jax.vmap(fun)(pts)), axis=-1)
-    inside = (pts[:, 1] >= r0) & (pts[:, 1] <= r1)
+    inside = (pts[:, 0] >= b0) & (pts[:, 0] <= b1) & (pts[:, 1] >= r0) & (pts[:, 1] <= r1)
     valid = has & inside & (res < tolerance(dtype)) & jnp.all(jnp.isfinite(pts), axis=-1)
+    repeat = jnp.concatenate([jnp.zeros(1, bool), valid[:-1] & (jnp.abs(jnp.diff(pts[:, 0])) < 1e-6 * step)])
+    valid = valid & ~repeat
     J = jax.vmap(lambda x: jax.jacfwd(fun)(x))(pts)
     nan = jnp.array(jnp.nan, dtype)
     return Equilibria(

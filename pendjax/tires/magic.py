@@ -15,12 +15,17 @@ so |F| ≤ μ F_z, and at s = 0 the lateral force is exactly the pure-slip formu
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 
 from .._validate import check
 from ..fastmath import EXACT
+
+if TYPE_CHECKING:
+    from .tir import MF52Load
 
 
 def _shape(u, C, E, math):
@@ -35,6 +40,9 @@ class MagicFormula(eqx.Module):
     - `B`, `C`, `E`: lateral stiffness, shape and curvature factors (α in rad).
     - `mu`: peak friction coefficient (> 0).
     - `Bx`, `Cx`, `Ex`: longitudinal factors (slip ratio); `None` takes the lateral value.
+    - `load`: optional load dependence per MF 5.2 pure slip (`pendjax.tires.tir.MF52Load`; then
+      `B`, `E`, `mu` and the longitudinal factors are their values at its nominal load). `None`
+      (default): fixed coefficients, force linear in F_z. `MagicFormula.from_tir` sets it.
     """
 
     B: jax.Array | float
@@ -44,6 +52,7 @@ class MagicFormula(eqx.Module):
     Bx: jax.Array | float | None = None
     Cx: jax.Array | float | None = None
     Ex: jax.Array | float | None = None
+    load: MF52Load | None = None
 
     def __check_init__(self):
         check("MagicFormula", "B", self.B, lambda a: a > 0, "> 0")
@@ -57,28 +66,50 @@ class MagicFormula(eqx.Module):
         if self.Ex is not None:
             check("MagicFormula", "Ex", self.Ex, lambda a: a <= 1, "<= 1")
 
+    @classmethod
+    def from_tir(cls, path) -> MagicFormula:
+        """The Magic Formula of a TeimOrbit tire property file (MF 5.2, 6.1, 6.2) at zero camber,
+        with its load dependence; see `pendjax.tires.tir.magic_formula_from_tir` for what is and
+        is not mapped and for the errors raised."""
+        from .tir import magic_formula_from_tir
+
+        return magic_formula_from_tir(path)
+
     def _long(self):
         pick = lambda x, y: y if x is None else x
         return pick(self.Bx, self.B), pick(self.Cx, self.C), pick(self.Ex, self.E)
 
+    def _lateral_coeffs(self, alpha, Fz):
+        """(B, C, E, mu) at this load (and sign of α, for an asymmetric E)."""
+        if self.load is None:
+            return self.B, self.C, self.E, self.mu
+        return self.load.lateral(self, alpha, Fz)
+
+    def _longitudinal_coeffs(self, slip, Fz):
+        """(B_x, C_x, E_x, mu_x) at this load (and sign of s)."""
+        if self.load is None:
+            return (*self._long(), self.mu)
+        return self.load.longitudinal(self, slip, Fz)
+
     def pure_lateral(self, alpha, Fz, math=EXACT):
         """F_y0(α), N."""
-        return self.mu * Fz * _shape(self.B * alpha, self.C, self.E, math)
+        B, C, E, mu = self._lateral_coeffs(alpha, Fz)
+        return mu * Fz * _shape(B * alpha, C, E, math)
 
     def pure_longitudinal(self, slip, Fz, math=EXACT):
         """F_x0(s), N."""
-        Bx, Cx, Ex = self._long()
-        return self.mu * Fz * _shape(Bx * slip, Cx, Ex, math)
+        Bx, Cx, Ex, mux = self._longitudinal_coeffs(slip, Fz)
+        return mux * Fz * _shape(Bx * slip, Cx, Ex, math)
 
     def forces(self, alpha, slip, Fz, vx, math=EXACT):
         del vx
-        Bx, Cx, Ex = self._long()
-        sx, sy = Bx * slip, self.B * alpha
+        Bx, Cx, Ex, mux = self._longitudinal_coeffs(slip, Fz)
+        B, C, E, mu = self._lateral_coeffs(alpha, Fz)
+        sx, sy = Bx * slip, B * alpha
         rho2 = sx * sx + sy * sy
         tiny = rho2 < 1e-24
         rho = math.sqrt(jnp.where(tiny, 1.0, rho2))
         # F0(ρ)/ρ, with its limit μ F_z C at ρ → 0 (double-where keeps gradients finite).
         gx = jnp.where(tiny, Cx, _shape(rho, Cx, Ex, math) / rho)
-        gy = jnp.where(tiny, self.C, _shape(rho, self.C, self.E, math) / rho)
-        muFz = self.mu * Fz
-        return muFz * sx * gx, muFz * sy * gy
+        gy = jnp.where(tiny, C, _shape(rho, C, E, math) / rho)
+        return mux * Fz * sx * gx, mu * Fz * sy * gy

@@ -1,0 +1,247 @@
+"""Tire models: each checked against a formula or limit known independently of its code."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+import pendjax as pj
+from pendjax.tires import Fiala, HybridLuGre, Linear, MagicFormula
+
+VX = 25.0
+FN0 = 2000.0 * 9.81 / 4.0  # the documented default nominal load of HybridLuGre
+
+
+def stribeck_np(v, mu_s=1.2, mu_c=0.8, v_s=3.1):
+    """Canudas-de-Wit Stribeck curve with exponent 1/2 (paper_equations.md §3.2)."""
+    return mu_c + (mu_s - mu_c) * np.exp(-np.sqrt(np.abs(v) / v_s))
+
+
+# -- Magic Formula --------------------------------------------------------------------------------
+
+
+def test_magic_formula_at_zero_slip_is_the_pure_slip_formula():
+    B, C, E, mu, Fz = 9.0, 1.8, 0.6, 0.95, 3000.0
+    alpha = np.linspace(-0.4, 0.4, 41)
+    Ba = B * alpha
+    expected = mu * Fz * np.sin(C * np.arctan(Ba - E * (Ba - np.arctan(Ba))))
+    tire = MagicFormula(B=B, C=C, E=E, mu=mu)
+    Fx, Fy = jax.jit(tire.forces)(jnp.asarray(alpha), 0.0, Fz, VX)
+    np.testing.assert_allclose(Fy, expected, rtol=1e-13, atol=1e-9)
+    np.testing.assert_array_equal(Fx, 0.0)
+
+
+def test_magic_formula_combined_slip_stays_inside_the_friction_circle():
+    tire = MagicFormula(B=9.0, C=1.8, E=0.6, mu=0.95, Bx=12.0, Cx=1.6, Ex=0.2)
+    a, s = jnp.meshgrid(jnp.linspace(-0.5, 0.5, 21), jnp.linspace(-1.0, 1.0, 21))
+    Fx, Fy = tire.forces(a, s, 3000.0, VX)
+    assert np.max(np.hypot(Fx, Fy)) <= 0.95 * 3000.0 * (1 + 1e-12)
+
+
+# -- Fiala ----------------------------------------------------------------------------------------
+
+
+def fiala_np(alpha, C, mu, Fz):
+    """Textbook Fiala (parabolic pressure) pure lateral force, written from its three terms."""
+    t = np.tan(alpha)
+    F = C * t - C**2 / (3 * mu * Fz) * np.abs(t) * t + C**3 / (27 * mu**2 * Fz**2) * t**3
+    return np.where(np.abs(alpha) < np.arctan(3 * mu * Fz / C), F, mu * Fz * np.sign(alpha))
+
+
+def test_fiala_matches_the_textbook_formula_and_linear_at_small_slip_angle():
+    Fz = 4000.0
+    fiala, linear = Fiala(C_alpha=15.0, mu=0.9), Linear(C_alpha=15.0)
+    alpha = np.linspace(-0.4, 0.4, 81)
+    Fy = jax.jit(fiala.forces)(jnp.asarray(alpha), 0.0, Fz, VX)[1]
+    np.testing.assert_allclose(Fy, fiala_np(alpha, 15.0 * Fz, 0.9, Fz), rtol=1e-12, atol=1e-8)
+    # same cornering stiffness: equal slopes at 0, and relative gap ≈ λ = C α/(3 μ F_z) at small α
+    slope = jax.grad(lambda a: fiala.forces(a, 0.0, Fz, VX)[1])(0.0)
+    np.testing.assert_allclose(slope, 15.0 * Fz, rtol=1e-14)
+    a = 1e-4
+    gap = fiala.forces(a, 0.0, Fz, VX)[1] / linear.forces(a, 0.0, Fz, VX)[1] - 1.0
+    assert abs(gap) < 2 * 15.0 * a / (3 * 0.9)
+
+
+def test_fiala_saturates_at_mu_fz_past_the_full_sliding_angle():
+    Fz, mu, C_alpha = 3000.0, 0.8, 12.0
+    tire = Fiala(C_alpha=C_alpha, mu=mu)
+    alpha_sl = np.arctan(3 * mu * Fz / (C_alpha * Fz))
+    np.testing.assert_allclose(tire.sliding_angle(), alpha_sl, rtol=1e-15)
+    for a in (alpha_sl * (1 + 1e-9), 0.4, 1.2):
+        np.testing.assert_allclose(tire.forces(a, 0.0, Fz, VX)[1], mu * Fz, rtol=1e-12)
+        np.testing.assert_allclose(tire.forces(-a, 0.0, Fz, VX)[1], -mu * Fz, rtol=1e-12)
+    assert tire.forces(alpha_sl * 0.99, 0.0, Fz, VX)[1] < mu * Fz
+
+
+def test_fiala_combined_slip_is_bounded_and_a_locked_wheel_slides_at_mu_fz():
+    tire = Fiala(C_alpha=15.0, mu=0.9, C_s=20.0)
+    a, s = jnp.meshgrid(jnp.linspace(-0.5, 0.5, 21), jnp.linspace(-1.0, 1.0, 21))
+    Fx, Fy = tire.forces(a, s, 3000.0, VX)
+    assert np.max(np.hypot(Fx, Fy)) <= 0.9 * 3000.0 * (1 + 1e-12)
+    Fx, Fy = tire.forces(0.0, -1.0, 3000.0, VX)
+    np.testing.assert_allclose((Fx, Fy), (-0.9 * 3000.0, 0.0), rtol=1e-14)
+    # small longitudinal slip: the slip stiffness C_s
+    slope = jax.grad(lambda s: tire.forces(0.0, s, 3000.0, VX)[0])(0.0)
+    np.testing.assert_allclose(slope, 20.0 * 3000.0, rtol=1e-14)
+
+
+# -- Hybrid LuGre ---------------------------------------------------------------------------------
+
+
+def test_hybrid_lugre_has_no_force_at_zero_slip():
+    np.testing.assert_array_equal(HybridLuGre().forces(0.0, 0.0, FN0, VX), (0.0, 0.0))
+
+
+@pytest.mark.parametrize("load", [0.5, 1.0, 1.5])
+def test_hybrid_lugre_small_slip_stiffness_is_three_quarters_sigma0_L_Fn0(load):
+    # s → 0: ζ_c → L, Z → ∞, f_ref[ζ_c − Z(1 − e^{−ζ_c/Z})] g → f_ref σ0 s L²/2 = k_b L² s/2 with
+    # f_ref = 3 F_n0/(2L), and the sliding share F_n(1 − P) = O(s²): C_s = (3/4) σ0 L F_n0.
+    tire = HybridLuGre()
+    Fn = load * FN0
+    Cs = jax.grad(lambda s: tire.forces(0.0, s, Fn, VX)[0])(0.0)
+    Ca = jax.grad(lambda a: tire.forces(a, 0.0, Fn, VX)[1])(0.0)
+    np.testing.assert_allclose(Cs, 0.75 * 150.0 * 0.20 * FN0, rtol=1e-12)
+    np.testing.assert_allclose(Ca, 0.75 * 100.0 * 0.20 * FN0, rtol=1e-12)
+    np.testing.assert_allclose(jax.grad(lambda s: tire.longitudinal(s, Fn, VX))(0.0), Cs,
+                               rtol=1e-12)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.1, -0.3])
+def test_hybrid_lugre_locked_wheel_slides_with_stribeck_friction(alpha):
+    # ω = 0: v_r = (−u, u tan α), ‖v_r‖ = u/cos α, F = g(‖v_r‖) F_n along v_r
+    Fn = 1.3 * FN0
+    Fx, Fy = HybridLuGre().forces(alpha, -1.0, Fn, VX)
+    g = stribeck_np(VX / np.cos(alpha))
+    np.testing.assert_allclose((Fx, Fy), (-g * Fn * np.cos(alpha), g * Fn * np.sin(alpha)),
+                               rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("alpha, slip", [(0.0, -0.05), (0.0, 0.3), (0.08, -0.02), (0.2, 0.0)])
+def test_hybrid_lugre_deformation_vanishes_at_the_trailing_edge(alpha, slip):
+    tire = HybridLuGre()
+    zx, zy = tire.deformation(tire.L, alpha, slip, FN0, VX)
+    np.testing.assert_allclose((zx, zy), (0.0, 0.0), atol=1e-18)
+    # ... where the plain distributed LuGre model keeps z(L) = (g/σ0)(1 − e^{−L/Z}) ≠ 0
+    mid = tire.deformation(0.5 * tire.L, alpha, slip, FN0, VX)
+    assert np.hypot(*mid) > 1e-5
+
+
+def test_hybrid_lugre_2d_forces_reduce_to_the_1d_steady_state_at_zero_slip_angle():
+    tire = HybridLuGre()
+    s = jnp.linspace(-1.0, 1.0, 41)
+    for Fn in (0.5 * FN0, FN0, 1.5 * FN0):
+        Fx, Fy = jax.jit(tire.forces)(0.0, s, Fn, VX)
+        np.testing.assert_allclose(Fx, jax.jit(tire.longitudinal)(s, Fn, VX), rtol=1e-12,
+                                   atol=1e-9)
+        np.testing.assert_array_equal(Fy, 0.0)
+
+
+def test_hybrid_lugre_closed_form_matches_quadrature_of_the_stress():
+    tire = HybridLuGre()
+    a = jnp.array([0.0, 0.02, -0.05, 0.1, 0.25, 0.05, 0.0, 0.03])
+    s = jnp.array([0.01, -0.03, 0.0, -0.1, 0.02, 0.5, -1.0, 0.9])
+    Fn = jnp.array([1.0, 0.5, 1.5, 1.0, 1.2, 0.8, 1.0, 1.0]) * FN0
+    closed = jax.jit(tire.forces)(a, s, Fn, VX)
+    numeric = jax.jit(tire.forces_quadrature)(a, s, Fn, VX)
+    np.testing.assert_allclose(numeric, closed, rtol=1e-10, atol=1e-7)
+
+
+def test_cdw_parabolic_factor_matches_quadrature_of_the_lugre_steady_state():
+    # F/F_n = ∫ σ0 z f_n dζ / F_n with z = (g/σ0)(1 − e^{−ζ/Z}), f_n = (6/L)(ζ/L)(1 − ζ/L)
+    L = 0.2
+    for a in (1e-3, 0.3, 0.7, 4.0, 30.0):
+        Z = L / a
+        integral, _ = quad(lambda z: (1 - np.exp(-z / Z)) * 6 / L * (z / L) * (1 - z / L), 0, L,
+                           epsabs=1e-14, epsrel=1e-13)
+        np.testing.assert_allclose(1.0 - pj.tires.phi_parabolic(a), integral, rtol=1e-10)
+    # the tire's CdW force at a braking slip, from the same integral
+    tire, s = HybridLuGre(), -0.05
+    s_p, g = s / (1 + s), stribeck_np(s * VX)
+    Z = g / (150.0 * abs(s_p))
+    integral, _ = quad(lambda z: (1 - np.exp(-z / Z)) * 6 / L * (z / L) * (1 - z / L), 0, L)
+    np.testing.assert_allclose(tire.cdw_longitudinal(s, FN0, VX), -g * FN0 * integral, rtol=1e-9)
+
+
+def test_hybrid_lugre_lateral_force_is_odd_in_slip_angle():
+    tire = HybridLuGre()
+    a = jnp.linspace(0.0, 0.5, 11)
+    for s in (0.0, -0.1, 0.2, -1.0):
+        Fx_p, Fy_p = tire.forces(a, s, FN0, VX)
+        Fx_m, Fy_m = tire.forces(-a, s, FN0, VX)
+        np.testing.assert_array_equal(Fy_m, -Fy_p)
+        np.testing.assert_array_equal(Fx_m, Fx_p)
+
+
+def test_hybrid_lugre_reproduces_the_reconstruction_table_at_the_nominal_load():
+    # paper_equations.md §3.5 at F_n = F_n0, v = 25 m/s: peak F_y/F_n 0.91 at 11.6°,
+    # peak braking F_x/F_n 0.95 at s ≈ 0.12, F_x/F_n = 0.82 locked
+    tire = HybridLuGre()
+    a = jnp.linspace(0.0, 0.4, 2001)
+    Fy = jax.jit(tire.forces)(a, 0.0, FN0, VX)[1] / FN0
+    assert abs(float(Fy.max()) - 0.91) < 0.006
+    assert abs(np.degrees(float(a[jnp.argmax(Fy)])) - 11.6) < 0.3
+    s = jnp.linspace(-0.5, 0.0, 2001)
+    Fx = -jax.jit(tire.longitudinal)(s, FN0, VX) / FN0
+    assert abs(float(Fx.max()) - 0.95) < 0.006
+    assert abs(-float(s[jnp.argmax(Fx)]) - 0.12) < 0.006
+    np.testing.assert_allclose(-tire.longitudinal(-1.0, FN0, VX) / FN0, 0.82, atol=0.005)
+
+
+# -- every tire -----------------------------------------------------------------------------------
+
+TIRES = {
+    "linear": Linear(C_alpha=15.0, C_s=22.0),
+    "magic": MagicFormula(B=8.7, C=1.9, E=0.97, mu=0.91, Bx=14.0, Cx=1.65, Ex=0.3),
+    "fiala": Fiala(C_alpha=15.0, mu=0.91),
+    "hybrid": HybridLuGre(),
+    "magic_load": MagicFormula(
+        B=8.7, C=1.9, E=0.5, mu=0.91, load=pj.tires.MF52Load(
+            Fz0=FN0, mu_dfz=-0.08, E_dfz=0.1, E_sgn=0.05, Ky2=1.7, mux=1.0, mux_dfz=-0.05,
+            Kx_dfz=0.1, Kx_exp=-0.2)),
+}
+
+
+@pytest.mark.parametrize("name", list(TIRES))
+def test_jit_vmap_batch_matches_unbatched_calls(name):
+    tire = TIRES[name]
+    alpha = jnp.array([0.0, 0.05, -0.2, 0.3, 0.0, -0.01, 0.1])
+    slip = jnp.array([0.0, -0.1, 0.05, -1.0, 1.0, 0.0, 0.6])
+    Fz = jnp.array([FN0, 0.5 * FN0, 1.5 * FN0, FN0, 2000.0, 0.0, FN0])
+    batched = jax.jit(jax.vmap(lambda a, s, f: tire.forces(a, s, f, VX)))(alpha, slip, Fz)
+    for i in range(alpha.size):
+        one = tire.forces(float(alpha[i]), float(slip[i]), float(Fz[i]), VX)
+        np.testing.assert_allclose([b[i] for b in batched], one, rtol=1e-12, atol=1e-9)
+        assert np.all(np.isfinite(one))
+
+
+@pytest.mark.parametrize("name", ["fiala", "hybrid", "magic", "magic_load"])
+@pytest.mark.parametrize("alpha, slip", [(0.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.1, -1.0),
+                                         (0.1, 1.0), (0.1, 0.0), (0.0, 0.05)])
+def test_gradients_are_finite_at_zero_and_full_slip(name, alpha, slip):
+    tire = TIRES[name]
+    jac = jax.jacfwd(lambda x: jnp.stack(tire.forces(x[0], x[1], x[2], VX)))(
+        jnp.array([alpha, slip, FN0]))
+    assert np.all(np.isfinite(jac))
+    grads = jax.grad(lambda t: sum(t.forces(alpha, slip, FN0, VX)))(tire)
+    assert all(np.all(np.isfinite(g)) for g in jax.tree_util.tree_leaves(grads))
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: Fiala(C_alpha=15.0, mu=-1.0), r"Fiala\.mu must be > 0, got -1\.0"),
+        (lambda: Fiala(C_alpha=float("nan")), r"Fiala\.C_alpha must be a number > 0, got NaN"),
+        (lambda: Fiala(C_alpha=15.0, C_s=0.0), r"Fiala\.C_s must be > 0, got 0\.0"),
+        (lambda: HybridLuGre(mu_s=-0.2), r"HybridLuGre\.mu_s must be > 0, got -0\.2"),
+        (lambda: HybridLuGre(sigma0x=float("nan")), r"HybridLuGre\.sigma0x must be a number"),
+        (lambda: HybridLuGre(L=0.0), r"HybridLuGre\.L must be > 0 m, got 0\.0"),
+        (lambda: HybridLuGre(sigma2y=-1.0), r"HybridLuGre\.sigma2y must be >= 0 s/m"),
+        (lambda: Linear(C_alpha=-3.0), r"Linear\.C_alpha must be > 0, got -3\.0"),
+        (lambda: MagicFormula(B=8.0, C=1.9, E=0.9, mu=float("nan")), r"MagicFormula\.mu"),
+        (lambda: pj.tires.MF52Load(Fz0=-1.0), r"MF52Load\.Fz0 must be > 0 N, got -1\.0"),
+    ],
+)
+def test_bad_tire_parameters_name_the_parameter_and_value(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
