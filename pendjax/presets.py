@@ -20,11 +20,11 @@ def ford_explorer_vehicle() -> Vehicle:
     """1995–2002 Ford Explorer 4-door substitute values (paper_equations.md §4, Table II).
 
     m = 2000 kg (substitute), l_f = 1.30 m, l_r = 1.55 m (substitute; ≈ 54 % front load),
-    I_z = m l_f l_r = 4030 kg m² (substitute, the paper's assumption behind (6)), h = 0.70 m,
+    I_z = 4000 kg m² ≈ m l_f l_r (substitute, the paper's assumption behind (6)), h = 0.70 m,
     T = 1.50 m, R_w = 0.36 m, I_w = 1.8 kg m² (all substitute).
     """
     lf, lr = 1.30, 1.55
-    return Vehicle(m=EXPLORER_MASS, Iz=EXPLORER_MASS * lf * lr, lf=lf, lr=lr, h=0.70, T=1.50,
+    return Vehicle(m=EXPLORER_MASS, Iz=4000.0, lf=lf, lr=lr, h=0.70, T=1.50,
                    Rw=0.36, Iw=1.8)
 
 
