@@ -1,0 +1,27 @@
+"""Manoeuvre simulation: the two-track vehicle, the MacAdam preview driver, velocity profiles and
+the pendulum-turn comparison of Yi et al. (2012) §IV–V."""
+
+from .driver import PreviewDriver as PreviewDriver
+from .driver import cornering_stiffness as cornering_stiffness
+from .pendulum import LABEL_NAMES as LABEL_NAMES
+from .pendulum import UNDECIDED as UNDECIDED
+from .pendulum import DriverRun as DriverRun
+from .pendulum import compare as compare
+from .pendulum import default_tire as default_tire
+from .pendulum import equilibrium_labeler as equilibrium_labeler
+from .pendulum import explorer_twotrack as explorer_twotrack
+from .pendulum import explorer_vehicle as explorer_vehicle
+from .pendulum import instant_conditions as instant_conditions
+from .pendulum import read_inputs as read_inputs
+from .pendulum import region_labeler as region_labeler
+from .pendulum import run_racing as run_racing
+from .pendulum import run_typical as run_typical
+from .pendulum import typical_driver as typical_driver
+from .profile import Track as Track
+from .profile import velocity_profile as velocity_profile
+from .twotrack import Inputs as Inputs
+from .twotrack import OpenLoop as OpenLoop
+from .twotrack import Signals as Signals
+from .twotrack import TwoTrack as TwoTrack
+from .twotrack import initial_state as initial_state
+from .twotrack import simulate as simulate

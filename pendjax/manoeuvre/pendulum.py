@@ -1,0 +1,309 @@
+"""The pendulum turn of Yi et al. (2012) §IV–V: racing driver vs typical (MacAdam) driver.
+
+The racing driver is a set of reconstructed open-loop inputs (`data/pendulum_inputs.csv`, with its
+provenance in the header); the path it produces is the track. The typical driver is the MacAdam
+preview driver on that track with a forward–backward velocity profile of aggressiveness a_x,max.
+For each run: travel time to the track's end, the agility metrics J̄, Ā of `pendjax.agility`
+(Table III), and the stability label of every instant (Figs. 11–13), from the frozen (β_r, r)
+model at that instant's condition (δ, v_x, s_f, s_r, ΔF = a_x h/(g l)).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..agility import Agility, agility
+from ..dynamics import RearSlipModel
+from ..equilibria import STABLE, equilibria
+from ..params import G, Condition, Vehicle
+from ..presets import ford_explorer_vehicle
+from ..tires import HybridLuGre
+from .driver import PreviewDriver, cornering_stiffness
+from .profile import Track, velocity_profile
+from .twotrack import Inputs, OpenLoop, Signals, TwoTrack, initial_state, rk4_step, simulate
+
+DATA = pathlib.Path(__file__).resolve().parent / "data" / "pendulum_inputs.csv"
+"""The racing driver's reconstructed inputs (CSV, '#' header with provenance)."""
+
+UNDECIDED = -2
+"""Label of an instant whose trajectory neither converged nor diverged (as `pendjax.region`)."""
+LABEL_NAMES = {0: "STABLE", 1: "UNSTABLE_REGION_EXISTS", 2: "NO_STABLE_REGION",
+               UNDECIDED: "UNDECIDED"}
+"""Label value → name: STABLE ○, UNSTABLE_REGION_EXISTS ★, NO_STABLE_REGION △, UNDECIDED."""
+
+
+# -- vehicle and tire ----------------------------------------------------------------------------
+
+
+def explorer_vehicle() -> Vehicle:
+    """The Ford Explorer substitute of paper_equations.md §4 Table II (`pendjax.presets`)."""
+    return ford_explorer_vehicle()
+
+
+def default_tire(vehicle: Vehicle | None = None):
+    """The hybrid LuGre substitute tire with F_n0 = m g/4 of `vehicle` (default: the Explorer)."""
+    vehicle = explorer_vehicle() if vehicle is None else vehicle
+    return HybridLuGre(Fn0=float(vehicle.m) * G / 4)
+
+
+def explorer_twotrack(tire=None) -> TwoTrack:
+    """`TwoTrack` of the Explorer substitute, `tire` (default `default_tire()`) on every wheel."""
+    vehicle = explorer_vehicle()
+    tire = default_tire(vehicle) if tire is None else tire
+    return TwoTrack(vehicle=vehicle, front=tire, rear=tire)
+
+
+# -- the racing driver ---------------------------------------------------------------------------
+
+
+def read_inputs(path=DATA) -> tuple[OpenLoop, float]:
+    """The open-loop inputs of a CSV in the `pendulum_inputs.csv` format and its v0 (m/s)."""
+    path = pathlib.Path(path)
+    lines = path.read_text().splitlines()
+    v0 = [float(ln.split("=")[1]) for ln in lines if ln.startswith("#") and "v0_mps" in ln]
+    body = [ln for ln in lines if ln.strip() and not ln.startswith("#")]
+    names = body[0].split(",")
+    data = np.array([[float(v) for v in ln.split(",")] for ln in body[1:]])
+    col = lambda name: jnp.asarray(data[:, names.index(name)], dtype=float)
+    knots = Inputs(delta=col("delta_rad"), drive_f=col("drive_f_Nm"), drive_r=col("drive_r_Nm"),
+                   brake_f=col("brake_f_Nm"), brake_r=col("brake_r_Nm"))
+    if not v0:
+        raise ValueError(f"{path} has no '# v0_mps = ...' header line")
+    return OpenLoop(t=col("t_s"), knots=knots), v0[0]
+
+
+def run_racing(model: TwoTrack, path=DATA, t_final: float = 12.0, dt: float = 5e-4,
+               substeps: int = 20):
+    """Simulate the racing driver's inputs from a straight free-rolling start: (t, Signals)."""
+    inputs, v0 = read_inputs(path)
+    return simulate(model, inputs, initial_state(model, v0), t_final, dt, substeps)
+
+
+# -- the typical driver --------------------------------------------------------------------------
+
+
+def typical_driver(model: TwoTrack, track: Track, ax_max: float, *, ay_max: float = 0.7 * G,
+                   a_brake: float | None = None, v_start: float = np.inf, v_max: float = 60.0,
+                   preview: float = 1.0, lag: float = 0.1) -> PreviewDriver:
+    """MacAdam preview driver following `track` at the forward–backward profile for `ax_max`.
+
+    The profile's limits are `ax_max`, `ay_max`, `a_brake` (default `ax_max`), m/s², and the
+    speed caps `v_start` (first sample) and `v_max` (everywhere), m/s; see `velocity_profile`.
+    """
+    v = model.vehicle
+    W = v.m * G
+    C_f = cornering_stiffness(model.front, W * v.lr / v.l)
+    C_r = cornering_stiffness(model.rear, W * v.lf / v.l)
+    v_ref = velocity_profile(track, ax_max, ay_max, a_brake, v_start, v_max=v_max)
+    return PreviewDriver(track=track, v_ref=v_ref, vehicle=v, C_f=C_f, C_r=C_r, preview=preview,
+                         lag=lag)
+
+
+def run_typical(model: TwoTrack, driver: PreviewDriver, t_final: float, dt: float = 5e-4,
+                substeps: int = 20):
+    """Simulate the preview driver from the track's start at its profile's initial speed."""
+    tr = driver.track
+    y0 = initial_state(model, float(driver.v_ref[0]), X=float(tr.X[0]), Y=float(tr.Y[0]),
+                       psi=float(tr.psi[0]))
+    return simulate(model, driver, y0, t_final, dt, substeps)
+
+
+def finish_index(sig: Signals, track: Track) -> int | None:
+    """First output sample past the line through the track's end normal to its heading."""
+    c, s = np.cos(float(track.psi[-1])), np.sin(float(track.psi[-1]))
+    dX, dY = np.asarray(sig.X) - float(track.X[-1]), np.asarray(sig.Y) - float(track.Y[-1])
+    ahead = dX * c + dY * s
+    past = np.nonzero(ahead >= 0)[0]
+    return int(past[0]) if past.size else None
+
+
+def truncate(t, sig: Signals, n: int):
+    """The first n samples of (t, sig)."""
+    return t[:n], jax.tree.map(lambda a: a[:n], sig)
+
+
+# -- stability labels ----------------------------------------------------------------------------
+
+
+def instant_conditions(sig: Signals, vehicle: Vehicle, every: int = 1):
+    """States x = (β_r, r) (n, 2) and the frozen `Condition` (n,) of each (every-th) instant.
+
+    Axle slip ratios are the means of the axle's two wheels; ΔF = a_x h/(g l) is clipped inside the
+    range the (β_r, r) model accepts, v_x to ≥ 1 m/s.
+    """
+    pick = lambda a: jnp.asarray(a)[::every]
+    lo, hi = -float(vehicle.lf / vehicle.l), float(vehicle.lr / vehicle.l)
+    cond = Condition(
+        delta=pick(sig.inputs.delta), vx=jnp.maximum(pick(sig.vx), 1.0),
+        slip_f=jnp.clip(pick(sig.slip[:, :2].mean(axis=1)), -1.0, 1.0),
+        slip_r=jnp.clip(pick(sig.slip[:, 2:].mean(axis=1)), -1.0, 1.0),
+        load_shift=jnp.clip(pick(sig.load_shift), 0.95 * lo, 0.95 * hi),
+    )
+    x = jnp.stack([pick(sig.beta_r), pick(sig.r)], axis=-1)
+    return x, cond
+
+
+def equilibrium_labeler(model: RearSlipModel, horizon: float = 15.0, dt: float = 0.01,
+                        tol: float = 0.02, escape=(1.2, 3.0)):
+    """A fallback `labeler(x, cond)` built on `pendjax.equilibria` and forward integration.
+
+    NO_STABLE_REGION (2) if the condition has no valid STABLE equilibrium; otherwise the frozen
+    (β_r, r) model `model.rhs` is integrated from x for `horizon` s (RK4, step `dt`, vmapped):
+    STABLE (0) if it ends within `tol` (max-norm, rad and rad/s) of a stable equilibrium,
+    UNSTABLE_REGION_EXISTS (1) if it left the escape box |β_r| ≤ escape[0] rad,
+    |r| ≤ escape[1] rad/s, and `UNDECIDED` (−2) if neither (counted and reported, never merged).
+    """
+    n_steps = int(round(horizon / dt))
+
+    @jax.jit
+    def settle(x, cond):
+        def one(x0, c):
+            f = lambda z: model.rhs(z, c)
+
+            def step(z, _):
+                out = (jnp.abs(z[0]) > escape[0]) | (jnp.abs(z[1]) > escape[1])
+                return jnp.where(out, z, rk4_step(f, z, dt)), None
+
+            z, _ = jax.lax.scan(step, x0, None, length=n_steps)
+            return z
+
+        return jax.vmap(one)(x, cond)
+
+    def labeler(x, cond):
+        x = jnp.asarray(x)
+        n = x.shape[0]
+        size = max(64, 1 << (n - 1).bit_length())  # pad to a power of two: one compile per size
+        pad = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], size - n, axis=0)])
+        x, cond = pad(x), jax.tree.map(pad, cond.broadcast(x.dtype))
+        return _labels(x, cond)[:n]
+
+    def _labels(x, cond):
+        eq = equilibria(model, cond)
+        stable = eq.valid & (eq.kind == STABLE)
+        z = settle(x, cond)
+        dist = jnp.max(jnp.abs(z[:, None, :] - jnp.nan_to_num(eq.points, nan=1e3)), axis=-1)
+        converged = jnp.any(stable & (dist < tol), axis=-1)
+        escaped = (jnp.abs(z[:, 0]) > escape[0]) | (jnp.abs(z[:, 1]) > escape[1])
+        has = jnp.any(stable, axis=-1)
+        lab = jnp.where(~has, 2, jnp.where(converged, 0, jnp.where(escaped, 1, UNDECIDED)))
+        return lab.astype(jnp.int8)
+
+    return labeler
+
+
+def region_labeler(model: RearSlipModel):
+    """`pendjax.region.classify_states` bound to `model` if importable, else `equilibrium_labeler`.
+
+    Returns (labeler, name) with name "region.classify_states" or "equilibria fallback".
+    """
+    try:
+        from ..region import classify_states
+    except ImportError:
+        return equilibrium_labeler(model), "equilibria fallback"
+    return (lambda x, cond: classify_states(model, x, cond)), "region.classify_states"
+
+
+# -- the comparison ------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class DriverRun:
+    """One driver's run up to the track's end, its agility and stability labels.
+
+    `labels` (int8, one per `label_every`-th sample, at times `label_t`) use `LABEL_NAMES`.
+    """
+
+    name: str
+    t: np.ndarray
+    signals: Signals
+    agility: Agility
+    label_t: np.ndarray
+    labels: np.ndarray
+    finished: bool
+
+    @property
+    def travel_time(self) -> float:
+        """Time to reach the track's end, s (the run's last time if it never did)."""
+        return float(self.t[-1])
+
+    @property
+    def max_beta_r(self) -> float:
+        """max |β_r| over the run, rad."""
+        return float(np.max(np.abs(np.asarray(self.signals.beta_r))))
+
+    def label_fractions(self) -> dict[str, float]:
+        """Fraction of the labelled instants carrying each label."""
+        n = max(len(self.labels), 1)
+        return {name: float(np.sum(self.labels == k)) / n for k, name in LABEL_NAMES.items()}
+
+    def row(self) -> dict:
+        """The Table III row: travel time (s), J̄ (m/s³), Ā, max |β_r| (deg), label fractions."""
+        out = {"driver": self.name, "travel_time_s": self.travel_time,
+               "J_bar_m_s3": float(self.agility.J_L), "A_bar": float(self.agility.A_L),
+               "max_abs_beta_r_deg": float(np.rad2deg(self.max_beta_r)),
+               "finished": self.finished}
+        out.update({f"frac_{k}": v for k, v in self.label_fractions().items()})
+        return out
+
+
+def _finish(name, t, sig, track, labeler, vehicle, a_max, window, label_every, require_finish):
+    n = finish_index(sig, track)
+    finished = n is not None
+    if not finished and require_finish:
+        raise RuntimeError(f"{name} did not reach the end of the track in {float(t[-1]):.1f} s")
+    if finished:
+        t, sig = truncate(t, sig, n + 1)
+    ag = agility(t, sig.vx, sig.vy, sig.r, sig.ax, sig.ay, a_max=a_max, window=window)
+    x, cond = instant_conditions(sig, vehicle, label_every)
+    labels = np.asarray(labeler(x, cond)) if labeler is not None else np.zeros(0, np.int8)
+    return DriverRun(name, np.asarray(t), sig, ag, np.asarray(t)[::label_every], labels, finished)
+
+
+def compare(model: TwoTrack | None = None, ax_maxes=(1.5, 3.0), *, labeler=None,
+            path=DATA, t_racing: float = 12.0, t_typical: float = 40.0, dt: float = 5e-4,
+            substeps: int = 20, window: int | None = 11, label_every: int = 10,
+            ay_max: float = 0.7 * G, require_finish: bool = False) -> list[DriverRun]:
+    """Run the racing driver, then the typical driver at each a_x,max, on the racing track.
+
+    **Arguments:**
+    - `model`: the `TwoTrack` (default `explorer_twotrack()`).
+    - `ax_maxes`: the typical driver's a_x,max values, m/s².
+    - `labeler`: `labeler(x, cond) -> int8 labels` (default `region_labeler` of the
+      `RearSlipModel` with the same vehicle and tires); `False` skips labelling.
+    - `path`: the racing inputs CSV; `t_racing`: its duration, which defines the track, s;
+      `t_typical`: the longest typical-driver run, s.
+    - `dt`, `substeps`: RK4 step (s) and steps per output sample.
+    - `window`: Savitzky–Golay window (samples) of the agility derivatives; `label_every`:
+      label every n-th output sample; `ay_max`: the profile's lateral limit, m/s² (the paper's
+      value is unknown; 0.7 g keeps the typical driver's |β_r| below 5° as the paper reports).
+    - `require_finish`: raise if a typical driver does not reach the track's end.
+
+    The typical driver starts where the racing driver did, at the racing driver's initial speed
+    v0 (or less, if the profile must already brake there), and its profile is capped at v0: both
+    approach the turn at the same cruising speed.
+
+    **Returns:** a list of `DriverRun`: "racing", then "typical a_x,max=…" for each value. A_L uses
+    a_max = max |a_y| of the racing run (the paper estimates it from the test data).
+    """
+    model = explorer_twotrack() if model is None else model
+    if labeler is None:
+        labeler, _ = region_labeler(RearSlipModel(model.vehicle, model.front, model.rear))
+    labeler = None if labeler is False else labeler
+    t, sig = run_racing(model, path, t_racing, dt, substeps)
+    track = Track.from_xy(np.asarray(sig.X), np.asarray(sig.Y))
+    a_max = float(np.max(np.abs(np.asarray(sig.ay))))
+    common = dict(track=track, labeler=labeler, vehicle=model.vehicle, a_max=a_max, window=window,
+                  label_every=label_every)
+    runs = [_finish("racing", t, sig, require_finish=True, **common)]
+    v0 = float(sig.vx[0])
+    for ax_max in ax_maxes:
+        driver = typical_driver(model, track, ax_max, ay_max=ay_max, v_start=v0, v_max=v0)
+        tt, st = run_typical(model, driver, t_typical, dt, substeps)
+        runs.append(_finish(f"typical a_x,max={ax_max:g}", tt, st, require_finish=require_finish,
+                            **common))
+    return runs
