@@ -1,0 +1,100 @@
+"""Plots (matplotlib): phase portraits of the (β_r, r) model with its stable region.
+
+Conventions of the paper's Figs 4a and 5: β_r on the horizontal axis, r on the vertical one; stable
+equilibria as filled circles, saddles as crosses, unstable equilibria as open squares.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .equilibrium import SADDLE, STABLE, UNSTABLE
+from .region.classify import rk4_step
+from .region.grid import StateGrid
+from .region.summary import stable_region
+
+_MARKERS = {STABLE: dict(marker="o", mfc="k", mec="k", ls="none", label="stable"),
+            SADDLE: dict(marker="x", mec="k", ls="none", ms=8, mew=2, label="saddle"),
+            UNSTABLE: dict(marker="s", mfc="none", mec="k", ls="none", label="unstable")}
+
+
+def _trajectories(model, cond, starts, t_end, dt):
+    """Forward RK4 trajectories from `starts` (n, 2), numpy (steps+1, n, 2)."""
+    import jax.numpy as jnp
+
+    b, r = jnp.asarray(starts[:, 0]), jnp.asarray(starts[:, 1])
+
+    def f(bb, rr):
+        out = model.rhs(jnp.stack([bb, rr], -1), cond)
+        return out[..., 0], out[..., 1]
+
+    path = [np.stack([b, r], -1)]
+    for _ in range(int(round(t_end / dt))):
+        b, r = rk4_step(f, b, r, dt)
+        path.append(np.stack([b, r], -1))
+    return np.asarray(path)
+
+
+def phase_portrait(model, cond, ax=None, *, grid: StateGrid | None = None, region=None,
+                   degrees: bool = False, streamlines: bool = True, trajectories: int = 12,
+                   t_end: float = 6.0, shade: str = "tab:green", density: float = 1.2, **region_kw):
+    """Draw the phase portrait of `model` at one condition `cond` (paper Figs 4a and 5).
+
+    **Arguments:**
+    - `ax`: a matplotlib Axes (a new figure if None).
+    - `grid`: the `StateGrid` (window and label resolution; default 201 × 201 over the default
+      window).
+    - `region`: a precomputed `Region` of this condition (method "both"); computed if None.
+    - `degrees`: β_r axis in degrees (r stays in rad/s).
+    - `streamlines`: draw the vector field as a streamplot.
+    - `trajectories`: number of sample trajectories (started on the window's border), `t_end` s.
+    - `shade`: colour of the shaded stable region.
+    - `region_kw`: passed to `stable_region`.
+
+    **Returns:** the Axes.
+    """
+    import jax.numpy as jnp
+    import matplotlib.pyplot as plt
+
+    grid = StateGrid.make(grid if grid is not None else StateGrid((-0.5, 0.5, 201), (-1.5, 1.5, 201)))
+    if region is None:
+        region = stable_region(model, cond, grid, method="both", **region_kw)
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 5))
+    scale = 180.0 / np.pi if degrees else 1.0
+    b, r = grid.axes()
+    (b0, b1), (r0, r1) = grid.window
+    ax.contourf(b * scale, r, np.asarray(region.stable).T.astype(float), levels=[0.5, 1.5],
+                colors=[shade], alpha=0.3)
+    if streamlines:
+        bb, rr = np.meshgrid(np.linspace(b0, b1, 41), np.linspace(r0, r1, 41))
+        f = np.asarray(model.rhs(jnp.stack([jnp.asarray(bb), jnp.asarray(rr)], -1), cond))
+        ax.streamplot(bb * scale, rr, f[..., 0] * scale, f[..., 1], color="0.6", density=density,
+                      linewidth=0.6, arrowsize=0.8)
+    if trajectories:
+        s = np.linspace(0.0, 1.0, trajectories, endpoint=False)
+        per = np.stack([b0 + (b1 - b0) * s, np.where(np.arange(trajectories) % 2, r0, r1)], -1)
+        paths = _trajectories(model, cond, per, t_end, 0.01)
+        for k in range(paths.shape[1]):
+            p = paths[:, k]
+            inside = (p[:, 0] >= b0) & (p[:, 0] <= b1) & (p[:, 1] >= r0) & (p[:, 1] <= r1)
+            p = np.where(inside[:, None], p, np.nan)
+            ax.plot(p[:, 0] * scale, p[:, 1], color="tab:blue", lw=0.9)
+    if region.separatrix is not None:
+        curves = np.asarray(region.separatrix.curves).reshape(-1, region.separatrix.curves.shape[-2], 2)
+        for k, c in enumerate(curves):
+            ax.plot(c[:, 0] * scale, c[:, 1], color="tab:red", lw=1.6,
+                    label="separatrix" if k == 0 else None)
+    eq = region.equilibria
+    pts, kinds = np.asarray(eq.points), np.asarray(eq.kind)
+    for kind, style in _MARKERS.items():
+        sel = (kinds == kind) & np.all(np.isfinite(pts), -1)
+        sel &= (pts[:, 0] >= b0) & (pts[:, 0] <= b1) & (pts[:, 1] >= r0) & (pts[:, 1] <= r1)
+        if np.any(sel):
+            ax.plot(pts[sel, 0] * scale, pts[sel, 1], **style)
+    ax.set_xlim(b0 * scale, b1 * scale)
+    ax.set_ylim(r0, r1)
+    ax.set_xlabel("β_r [deg]" if degrees else "β_r [rad]")
+    ax.set_ylabel("r [rad/s]")
+    ax.legend(loc="upper right", fontsize="small")
+    return ax
