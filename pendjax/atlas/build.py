@@ -1,0 +1,267 @@
+"""The atlas build job: chunked over conditions, resumable, one writer, any executor.
+
+Each sweep has two jobs: `region` (the stable region of every condition of the sweep) and
+`critical` (δ_c of every (v_x, s_f, s_r, ΔF) of the sweep, δ aside). A job's conditions, in C order,
+are cut into chunks of `numerics.chunk` at fixed boundaries; the last chunk is padded by repeating
+its last condition, so every chunk has one shape and compiles once, and a chunk computes the same
+bits whether it runs first, after a resume or on a Dask worker. Results go to `<out>.part` chunk
+by chunk; the file is renamed to `<out>` when every chunk is written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import pathlib
+import sys
+import time
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from . import store
+from .spec import AXIS_NAMES, AXIS_UNITS, AtlasSpec, Sweep, load_spec, parse_spec
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Task:
+    """One chunk of work: `index` are flat indices into the job's condition grid (`size` of them
+    are real, the rest repeat the last one as padding)."""
+
+    sweep: str
+    job: str
+    index: np.ndarray
+    size: int
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildReport:
+    path: pathlib.Path
+    conditions: int
+    seconds: float
+
+    @property
+    def rate(self) -> float:
+        """Conditions (region and δ_c jobs together) per second."""
+        return self.conditions / self.seconds if self.seconds > 0 else float("nan")
+
+
+# -- layout and chunking -----------------------------------------------------------------------------
+
+
+def _axis(name: str, values, along=None) -> store.Axis:
+    return store.Axis(name, np.asarray(values), AXIS_UNITS[name], AXIS_NAMES[name], along)
+
+
+def layouts(spec: AtlasSpec, slots: int) -> list[store.GroupLayout]:
+    """The HDF5 group layout of every sweep (`slots`: equilibrium slots per condition)."""
+    beta_r, r = spec.grid.axes()
+    return [
+        store.GroupLayout(
+            name=s.name,
+            dims=tuple(_axis(d, s.values[d]) for d in s.dims),
+            tied=tuple(_axis(f, s.values[f], along=lead) for f, lead in s.ties.items()),
+            beta_r=_axis("beta_r", beta_r), r=_axis("r", r), slots=slots,
+            dtype=np.dtype(spec.numerics.dtype).str, critical=spec.numerics.critical,
+            description=s.description,
+        )
+        for s in spec.sweeps
+    ]
+
+
+def job_shape(sweep: Sweep, job: str) -> tuple[int, ...]:
+    if job == "region":
+        return sweep.shape
+    return tuple(n for d, n in zip(sweep.dims, sweep.shape) if d != "delta")
+
+
+def jobs(spec: AtlasSpec) -> tuple[str, ...]:
+    return ("region", "critical") if spec.numerics.critical else ("region",)
+
+
+def chunk_tasks(spec: AtlasSpec, pending=None) -> list[Task]:
+    """All chunks, or those holding a pending index (`pending(sweep, job)` → flat indices)."""
+    size = spec.numerics.chunk
+    out = []
+    for job in jobs(spec):
+        for s in spec.sweeps:
+            n = int(np.prod(job_shape(s, job)))
+            todo = None if pending is None else np.unique(pending(s.name, job) // size)
+            for k in range(-(-n // size)):
+                if todo is not None and k not in todo:
+                    continue
+                index = np.arange(k * size, min(n, (k + 1) * size))
+                padded = np.concatenate([index, np.full(size - index.size, index[-1])])
+                out.append(Task(s.name, job, padded, index.size))
+    return out
+
+
+# -- computing one chunk ---------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=4)
+def prepared(spec_text: str):
+    """(spec, model) of a spec text, parsed once per process (workers reuse it across chunks)."""
+    spec = parse_spec(spec_text, check_model=False)
+    return spec, spec.model()
+
+
+def _conditions(spec: AtlasSpec, task: Task):
+    from ..params import Condition
+
+    import jax.numpy as jnp
+
+    sweep = spec.sweep(task.sweep)
+    if task.job == "region":
+        values = sweep.conditions(task.index)
+    else:  # the reduced grid: every dim but delta
+        dims = [d for d in sweep.dims if d != "delta"]
+        idx = np.unravel_index(task.index, job_shape(sweep, task.job))
+        full = np.zeros((len(sweep.dims), task.index.size), dtype=int)
+        for d, i in zip(dims, idx):
+            full[sweep.dims.index(d)] = i
+        values = sweep.conditions(np.ravel_multi_index(tuple(full), sweep.shape))
+        values["delta"] = np.zeros_like(values["delta"])
+    dtype = jnp.dtype(spec.numerics.dtype)
+    return Condition(**{k: jnp.asarray(v, dtype=dtype) for k, v in values.items()})
+
+
+def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
+    import pendjax as pj
+
+    from ..equilibrium import STABLE
+
+    grid = pj.StateGrid(beta_r=spec.grid.beta_r, r=spec.grid.r)
+    num = spec.numerics
+    options = {k: v for k, v in (("dt", num.step), ("horizon", num.horizon)) if v is not None}
+    reg = pj.stable_region(model, cond, grid=grid, method=num.method, dtype=num.dtype,
+                           fast=num.fast, **options)
+    eq = reg.equilibria
+    kind = np.asarray(eq.kind, np.int8)
+    points, eig = np.asarray(eq.points), np.asarray(eq.eigvals)
+    counts = np.asarray(reg.counts)
+    return {
+        "labels": np.asarray(reg.labels, np.int8),
+        "r_lo": np.asarray(reg.r_lo), "r_hi": np.asarray(reg.r_hi),
+        "multi_interval": np.asarray(reg.multi_interval, np.int8),
+        "area": np.asarray(reg.area),
+        "exists": np.any(np.asarray(eq.valid) & (kind == STABLE), axis=-1).astype(np.int8),
+        "primary": np.asarray(reg.primary, np.int8),
+        "n_stable": counts[..., 0], "n_diverged": counts[..., 1], "n_undecided": counts[..., 2],
+        "eq_beta_r": points[..., 0], "eq_r": points[..., 1], "eq_kind": kind,
+        "eq_eig_re": eig.real, "eq_eig_im": eig.imag,
+    }
+
+
+def _critical_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
+    from ..critical import critical_steering
+
+    beta_r, r = spec.grid.beta_r, spec.grid.r
+    window = ((beta_r[0], beta_r[1]), (r[0], r[1]))
+    dtype = spec.numerics.dtype
+    return {"delta_c": np.asarray(critical_steering(model, cond, side=1, window=window, dtype=dtype)),
+            "delta_c_neg": np.asarray(critical_steering(model, cond, side=-1, window=window,
+                                                        dtype=dtype))}
+
+
+def run_task(spec_text: str, task: Task) -> dict[str, np.ndarray]:
+    """Compute one chunk: variable name → array with one leading entry per real condition."""
+    spec, model = prepared(spec_text)
+    cond = _conditions(spec, task)
+    fn = _region_arrays if task.job == "region" else _critical_arrays
+    return {k: np.asarray(v)[: task.size] for k, v in fn(spec, model, cond).items()}
+
+
+class LocalExecutor:
+    """Runs the chunks one after another in this process."""
+
+    def imap(self, spec_text: str, tasks: Iterable[Task]) -> Iterator[tuple[Task, dict]]:
+        for task in tasks:
+            yield task, run_task(spec_text, task)
+
+
+# -- the job ---------------------------------------------------------------------------------------
+
+
+def _check_dtype(spec: AtlasSpec) -> None:
+    import jax
+
+    if spec.numerics.dtype == "float64" and not jax.config.jax_enable_x64:
+        raise store.AtlasError("the spec asks for numerics.dtype = 'float64' but JAX runs without "
+                               "x64: call jax.config.update('jax_enable_x64', True) first (the "
+                               "`pendjax atlas build` command does this)")
+
+
+def part_path(out) -> pathlib.Path:
+    out = pathlib.Path(out)
+    return out.with_name(out.name + store.PART_SUFFIX)
+
+
+def build_atlas(spec, out, *, resume: bool = False, overwrite: bool = False, executor=None,
+          progress: bool = True) -> BuildReport:
+    """Build the atlas of `spec` (an `AtlasSpec` or a path to a TOML file) into `out`.
+
+    **Arguments:**
+    - `out`: the final file; the build writes `<out>.part` and renames it when complete.
+    - `resume`: continue an interrupted `<out>.part` (same spec text) instead of refusing it.
+    - `overwrite`: replace an existing `<out>` or `<out>.part`.
+    - `executor`: where chunks run (`LocalExecutor()` by default; see `cluster.DaskExecutor`).
+    - `progress`: show a tqdm bar on stderr (chunks done, rate, ETA).
+
+    **Returns:** a `BuildReport` (path, conditions computed, seconds).
+    """
+    spec = spec if isinstance(spec, AtlasSpec) else load_spec(spec)
+    _check_dtype(spec)
+    out, part = pathlib.Path(out), part_path(out)
+    executor = executor or LocalExecutor()
+    if overwrite:
+        out.unlink(missing_ok=True)
+        part.unlink(missing_ok=True)
+    if out.exists():
+        if resume:
+            store.open_atlas(out).close()  # a complete file: nothing to do
+            return BuildReport(out, 0, 0.0)
+        raise store.AtlasError(f"{out}: exists; pass --overwrite to rebuild it")
+    writer = None
+    if part.exists():
+        if not resume:
+            raise store.AtlasError(f"{part}: an interrupted build exists; pass --resume to continue "
+                                   "it or --overwrite to start again")
+        writer = store.AtlasWriter.resume(part, spec_sha256=spec.sha256)
+    try:
+        tasks = chunk_tasks(spec, writer.pending if writer else None)
+        return _run(spec, out, part, writer, tasks, executor, progress)
+    finally:
+        if writer is not None:
+            writer.close()
+
+
+def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
+    from tqdm import tqdm
+
+    total = sum(t.size for t in tasks)
+    start = time.perf_counter()
+    bar = tqdm(total=total, unit="cond", desc=f"atlas {out.name}", file=sys.stderr,
+               disable=not progress, smoothing=0.1, dynamic_ncols=True)
+    try:
+        held = []  # results that arrive before the file exists (it needs a region result's slots)
+        with bar:
+            for task, arrays in executor.imap(spec.text, tasks):
+                held.append((task, arrays))
+                if writer is None and "eq_kind" in arrays:
+                    slots = arrays["eq_kind"].shape[-1]
+                    writer = store.AtlasWriter.create(part, layouts(spec, slots), spec_text=spec.text,
+                                                      spec_sha256=spec.sha256,
+                                                      attrs={"spec_source": spec.source})
+                while writer is not None and held:
+                    done, result = held.pop(0)
+                    writer.write(done.sweep, done.job, done.index[: done.size], result)
+                    bar.set_postfix_str(f"{done.sweep}/{done.job}", refresh=False)
+                    bar.update(done.size)
+        if writer is None:  # nothing was pending and no file exists: an empty spec cannot happen
+            raise store.AtlasError(f"{part}: no chunk was computed")
+        path = writer.finish(out)
+    finally:
+        if writer is not None:
+            writer.close()
+    return BuildReport(path, total, time.perf_counter() - start)

@@ -1,0 +1,74 @@
+"""Atlas chunks on a Dask distributed cluster: workers compute and return arrays, the client writes.
+
+A worker gets the spec text and one `build.Task`, parses the spec once per process, and returns the
+chunk's numpy arrays; it runs exactly the code of a local build on the same padded chunk shape, so
+the file is bit-identical to a local build. The client stays the single writer of the `.part` file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Iterable, Iterator
+
+from .build import Task, run_task
+
+
+def worker_run(spec_text: str, task: Task):
+    """The task as run on a worker process: enables x64 there if the spec asks for float64."""
+    import jax
+
+    from .spec import parse_spec
+
+    if parse_spec(spec_text, check_model=False).numerics.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    return run_task(spec_text, task)
+
+
+class DaskExecutor:
+    """Runs chunks on the workers of a `distributed.Client`, keeping `in_flight` of them queued
+    (default: two per worker thread) and yielding results as they complete."""
+
+    def __init__(self, client, in_flight: int | None = None):
+        self.client = client
+        threads = sum(client.nthreads().values()) or 1
+        self.in_flight = in_flight or 2 * threads
+
+    def imap(self, spec_text: str, tasks: Iterable[Task]) -> Iterator[tuple[Task, dict]]:
+        from distributed import as_completed
+
+        tasks = iter(tasks)
+        owner = {}
+
+        def submit():
+            task = next(tasks, None)
+            if task is None:
+                return None
+            fut = self.client.submit(worker_run, spec_text, task, pure=False)
+            owner[fut.key] = task
+            return fut
+
+        first = [f for f in (submit() for _ in range(self.in_flight)) if f is not None]
+        queue = as_completed(first)
+        for fut in queue:
+            result = fut.result()
+            task = owner.pop(fut.key)
+            fut.release()
+            nxt = submit()
+            if nxt is not None:
+                queue.add(nxt)
+            yield task, result
+
+
+@contextlib.contextmanager
+def dask_executor(address: str | None = None, workers: int | None = None):
+    """A `DaskExecutor` on the scheduler at `address`, or on a new local cluster of `workers`
+    single-threaded worker processes; the client (and a local cluster) close on exit."""
+    from distributed import Client, LocalCluster
+
+    if address is not None:
+        with Client(address) as client:
+            yield DaskExecutor(client)
+        return
+    with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        yield DaskExecutor(client)

@@ -1,0 +1,549 @@
+"""The sweep specification of an atlas: a TOML file read into a validated, immutable `AtlasSpec`.
+
+One file describes one atlas: the vehicle and its tires, the (β_r, r) grid, the numeric options and
+one or more named sweeps (`[sweep.<name>]` tables), each an outer product of the five condition axes
+(δ, v_x, s_f, s_r, ΔF; SI units, spec/model.md §3) that becomes one HDF5 group. The format is
+documented with an example in `docs/atlas-format.md`; every error names the key, the value and what
+is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import pathlib
+import re
+import tomllib
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import numpy as np
+
+AXES = ("delta", "vx", "slip_f", "slip_r", "load_shift")
+"""The condition axes, in the order of the stored dimensions."""
+
+AXIS_UNITS = MappingProxyType({"delta": "rad", "vx": "m/s", "slip_f": "1", "slip_r": "1",
+                               "load_shift": "1", "beta_r": "rad", "r": "rad/s"})
+AXIS_NAMES = MappingProxyType({
+    "delta": "front steering angle (> 0 to the left)",
+    "vx": "forward speed",
+    "slip_f": "front slip ratio (> 0 traction, < 0 braking)",
+    "slip_r": "rear slip ratio (> 0 traction, < 0 braking)",
+    "load_shift": "longitudinal load shift, fraction of the weight moved onto the rear axle",
+    "beta_r": "rear-axle side slip angle",
+    "r": "yaw rate (> 0 counter-clockwise)",
+})
+
+NOMINAL = MappingProxyType({"delta": 0.0, "vx": 25.0, "slip_f": 0.0, "slip_r": 0.0, "load_shift": 0.0})
+"""The paper's nominal point (Fig. 6): δ = 0, v_x = 25 m/s, no slip, no load shift."""
+
+TIRE_MODELS = MappingProxyType({"linear": "Linear", "magic": "MagicFormula", "fiala": "Fiala",
+                                "hybrid": "HybridLuGre"})
+"""Spec name of a tire model → class name in `pendjax.tires`."""
+
+PRESETS = MappingProxyType({"ford_explorer": "pendjax.presets:ford_explorer",
+                            "ford_explorer_paper": "pendjax.calibrate:ford_explorer_paper"})
+"""Spec name of a vehicle preset → the function returning its `RearSlipModel`."""
+
+VEHICLE_FIELDS = ("m", "Iz", "lf", "lr", "h", "T", "Rw", "Iw")
+VEHICLE_REQUIRED = ("m", "Iz", "lf", "lr")
+DTYPES = ("float64", "float32")
+METHODS = ("grid", "both")
+"""Region methods an atlas can use (both give labels; "separatrix" alone gives none)."""
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class SpecError(ValueError):
+    """An atlas specification that cannot be used; the message names the key and the value."""
+
+
+# -- small typed readers; each names the dotted key of the value it checks -----------------------
+
+
+def _show(value) -> str:
+    return f"{value!r} ({type(value).__name__})"
+
+
+def _table(value, key: str) -> dict:
+    if not isinstance(value, dict):
+        raise SpecError(f"{key}: expected a table, got {_show(value)}")
+    return value
+
+
+def _known(table: Mapping, key: str, allowed) -> None:
+    for k in table:
+        if k not in allowed:
+            where = f"{key}.{k}" if key else k
+            raise SpecError(f"unknown key {where!r}; allowed here: {', '.join(allowed)}")
+
+
+def _number(value, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SpecError(f"{key}: expected a number, got {_show(value)}")
+    if not math.isfinite(value):
+        raise SpecError(f"{key}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _positive(value, key: str, unit: str = "") -> float:
+    x = _number(value, key)
+    if x <= 0:
+        raise SpecError(f"{key}: must be > 0{unit}, got {value!r}")
+    return x
+
+
+def _integer(value, key: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise SpecError(f"{key}: expected an integer, got {_show(value)}")
+    if value < minimum:
+        raise SpecError(f"{key}: must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def _choice(value, key: str, allowed) -> str:
+    if not isinstance(value, str) or value not in allowed:
+        raise SpecError(f"{key}: must be one of {', '.join(map(repr, allowed))}, got {_show(value)}")
+    return value
+
+
+def _boolean(value, key: str) -> bool:
+    if not isinstance(value, bool):
+        raise SpecError(f"{key}: expected true or false, got {_show(value)}")
+    return value
+
+
+def _text(value, key: str) -> str:
+    if not isinstance(value, str):
+        raise SpecError(f"{key}: expected a string, got {_show(value)}")
+    return value
+
+
+# -- axes ------------------------------------------------------------------------------------------
+
+_RANGES = {
+    "delta": (lambda a: np.abs(a) < np.pi / 2, "a steering angle in (-pi/2, pi/2) rad"),
+    "vx": (lambda a: a > 0, "a speed > 0 m/s"),
+    "slip_f": (lambda a: np.abs(a) <= 1, "a slip ratio in [-1, 1]"),
+    "slip_r": (lambda a: np.abs(a) <= 1, "a slip ratio in [-1, 1]"),
+    "load_shift": (lambda a: np.abs(a) < 1, "a load shift in (-1, 1) (fraction of the weight)"),
+}
+
+
+def axis_values(value, key: str, *, min_num: int = 1) -> np.ndarray:
+    """A 1-D float64 array from a number, a list of numbers or a `{start, stop, num}` table.
+
+    The values must be strictly increasing; `key` names the value in error messages.
+    """
+    if isinstance(value, dict):
+        _known(value, key, ("start", "stop", "num"))
+        for part in ("start", "stop", "num"):
+            if part not in value:
+                raise SpecError(f"{key}: a range table needs start, stop and num; {part!r} is missing")
+        start, stop = _number(value["start"], f"{key}.start"), _number(value["stop"], f"{key}.stop")
+        num = _integer(value["num"], f"{key}.num", min_num)
+        if num == 1 and start != stop:
+            raise SpecError(f"{key}: num = 1 needs start == stop, got start = {start!r}, stop = {stop!r}")
+        if num > 1 and not stop > start:
+            raise SpecError(f"{key}: axis must be strictly increasing: stop ({stop!r}) must be > "
+                            f"start ({start!r})")
+        values = np.linspace(start, stop, num)
+    elif isinstance(value, list):
+        if not value:
+            raise SpecError(f"{key}: axis is empty; give at least {min_num} value(s)")
+        values = np.array([_number(v, f"{key}[{i}]") for i, v in enumerate(value)])
+        if values.size < min_num:
+            raise SpecError(f"{key}: needs at least {min_num} values, got {values.size}")
+        steps = np.diff(values)
+        if np.any(steps <= 0):
+            i = int(np.argmax(steps <= 0)) + 1
+            raise SpecError(f"{key}: axis must be strictly increasing, got {value!r} "
+                            f"(value {value[i]!r} at position {i} follows {value[i - 1]!r})")
+    else:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SpecError(f"{key}: expected a number, a list of numbers or a {{start, stop, num}} "
+                            f"table, got {_show(value)}")
+        values = np.array([_number(value, key)])
+    return values
+
+
+def condition_values(axis: str, value, key: str) -> np.ndarray:
+    """`axis_values` plus the physical range of condition axis `axis`."""
+    values = axis_values(value, key)
+    ok, allowed = _RANGES[axis]
+    bad = ~ok(values)
+    if np.any(bad):
+        raise SpecError(f"{key}: must be {allowed}, got {float(values[bad][0])!r}")
+    return values
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Sweep:
+    """One named sweep: an outer product of the condition axes, stored as one HDF5 group.
+
+    - `name`: the `[sweep.<name>]` table name (and the group name).
+    - `values`: axis name → 1-D float64 array, for all five axes (a tied axis holds its leader's).
+    - `ties`: follower → leader, for axes given as the name of another axis (`slip_r = "slip_f"`).
+    - `description`: free text.
+    """
+
+    name: str
+    values: Mapping[str, np.ndarray]
+    ties: Mapping[str, str]
+    description: str = ""
+
+    @property
+    def dims(self) -> tuple[str, ...]:
+        """The stored condition dimensions: the five axes less the tied followers."""
+        return tuple(a for a in AXES if a not in self.ties)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(self.values[d].size for d in self.dims)
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+    @property
+    def varying(self) -> tuple[str, ...]:
+        """Dimensions with more than one value."""
+        return tuple(d for d in self.dims if self.values[d].size > 1)
+
+    def conditions(self, flat_index=None) -> dict[str, np.ndarray]:
+        """Axis name → condition values at the flat (C-order over `dims`) indices (default: all)."""
+        flat = np.arange(self.size) if flat_index is None else np.asarray(flat_index)
+        idx = np.unravel_index(flat, self.shape)
+        out = {d: self.values[d][i] for d, i in zip(self.dims, idx)}
+        for follower, leader in self.ties.items():
+            out[follower] = out[leader]
+        return {a: out[a] for a in AXES}
+
+
+def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
+    key = f"sweep.{name}"
+    if not _NAME.match(name):
+        raise SpecError(f"{key}: a sweep name must be letters, digits and '_' (not starting with a "
+                        f"digit), got {name!r}")
+    table = _table(table, key)
+    _known(table, key, AXES + ("description",))
+    values, ties = {}, {}
+    for axis in AXES:
+        raw = table.get(axis, nominal[axis])
+        if isinstance(raw, str):
+            ties[axis] = raw
+        else:
+            values[axis] = condition_values(axis, raw, f"{key}.{axis}")
+    tieable = AXES[1:]
+    for follower, leader in ties.items():
+        where = f"{key}.{follower}"
+        if follower not in tieable or leader not in tieable:
+            raise SpecError(f"{where}: an axis may be tied (given as the name of another axis) only "
+                            f"among {', '.join(tieable)}, got {follower} = {leader!r}")
+        if leader == follower or leader in ties:
+            raise SpecError(f"{where}: must name an axis of this sweep given by values, got {leader!r}")
+        values[follower] = values[leader]
+    values = {a: values[a] for a in AXES}
+    return Sweep(name=name, values=MappingProxyType(values), ties=MappingProxyType(ties),
+                 description=_text(table.get("description", ""), f"{key}.description"))
+
+
+# -- the spec --------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Grid:
+    """The (β_r, r) analysis grid: `(start, stop, num)` per axis, rad and rad/s."""
+
+    beta_r: tuple[float, float, int] = (-0.5, 0.5, 64)
+    r: tuple[float, float, int] = (-1.5, 1.5, 64)
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The grid-point coordinates along β_r and r (linspace, endpoints included)."""
+        return np.linspace(*self.beta_r), np.linspace(*self.r)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Numerics:
+    """Numeric options of the build.
+
+    - `dtype`: "float64" or "float32".
+    - `method`: region method passed to `stable_region` ("grid" or "both").
+    - `fast`: polynomial elementary functions in the hot loop.
+    - `step`: largest RK4 step, s; `horizon`: (k, t_min, t_max), each condition integrates for
+      clip(k/λ_slow, t_min, t_max) s (None: the engine's defaults).
+    - `chunk`: conditions per work unit (the unit of resume and of distribution).
+    - `critical`: also compute δ_c(v_x, s_f, s_r, ΔF) on both sides.
+    """
+
+    dtype: str = "float64"
+    method: str = "grid"
+    fast: bool = False
+    step: float | None = None
+    horizon: tuple[float, float, float] | None = None
+    chunk: int = 16
+    critical: bool = True
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class AtlasSpec:
+    """A validated atlas specification (see the module docstring and docs/atlas-format.md).
+
+    `text` is the TOML source, stored verbatim in the atlas; `vehicle` and `tires` are the raw
+    (checked) tables, turned into a model by `model()`.
+    """
+
+    text: str
+    title: str
+    description: str
+    vehicle: Mapping[str, Any]
+    tires: Mapping[str, Mapping[str, Any]]
+    grid: Grid
+    numerics: Numerics
+    nominal: Mapping[str, float]
+    sweeps: tuple[Sweep, ...]
+    source: str = "<string>"
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+    @property
+    def size(self) -> int:
+        """Number of conditions over all sweeps."""
+        return sum(s.size for s in self.sweeps)
+
+    def sweep(self, name: str) -> Sweep:
+        for s in self.sweeps:
+            if s.name == name:
+                return s
+        raise SpecError(f"no sweep {name!r}; this spec has {', '.join(s.name for s in self.sweeps)}")
+
+    def model(self):
+        """The `RearSlipModel` the spec describes (preset and/or explicit vehicle, tires)."""
+        return _model(self.vehicle, self.tires)
+
+
+def _grid(table) -> Grid:
+    table = _table(table, "grid")
+    _known(table, "grid", ("beta_r", "r"))
+    out = {}
+    for axis, default in (("beta_r", Grid.beta_r), ("r", Grid.r)):
+        raw = table.get(axis)
+        if raw is None:
+            out[axis] = default
+            continue
+        key = f"grid.{axis}"
+        if not isinstance(raw, dict):
+            raise SpecError(f"{key}: expected a {{start, stop, num}} table, got {_show(raw)}")
+        values = axis_values(raw, key, min_num=2)
+        out[axis] = (float(values[0]), float(values[-1]), int(values.size))
+    return Grid(**out)
+
+
+def _numerics(table) -> Numerics:
+    table = _table(table, "numerics")
+    fields = [f.name for f in dataclasses.fields(Numerics)]
+    _known(table, "numerics", fields)
+    out = {}
+    for k, v in table.items():
+        key = f"numerics.{k}"
+        if k == "dtype":
+            out[k] = _choice(v, key, DTYPES)
+        elif k == "method":
+            out[k] = _choice(v, key, METHODS)
+        elif k in ("fast", "critical"):
+            out[k] = _boolean(v, key)
+        elif k == "step":
+            out[k] = _positive(v, key, " s")
+        elif k == "horizon":
+            out[k] = _horizon(v, key)
+        elif k == "chunk":
+            out[k] = _integer(v, key, 1)
+    return Numerics(**out)
+
+
+def _horizon(value, key: str) -> tuple[float, float, float]:
+    table = _table(value, key)
+    _known(table, key, ("k", "t_min", "t_max"))
+    for part in ("k", "t_min", "t_max"):
+        if part not in table:
+            raise SpecError(f"{key}: needs k, t_min and t_max (s); {part!r} is missing")
+    k, t0, t1 = (_positive(table[p], f"{key}.{p}") for p in ("k", "t_min", "t_max"))
+    if t1 < t0:
+        raise SpecError(f"{key}: t_max ({t1!r}) must be >= t_min ({t0!r})")
+    return (k, t0, t1)
+
+
+def _nominal(table) -> dict[str, float]:
+    table = _table(table, "nominal")
+    _known(table, "nominal", AXES)
+    out = dict(NOMINAL)
+    for axis, raw in table.items():
+        key = f"nominal.{axis}"
+        if isinstance(raw, (list, dict)):
+            raise SpecError(f"{key}: the nominal point takes one number, got {_show(raw)}")
+        out[axis] = float(condition_values(axis, raw, key)[0])
+    return out
+
+
+def _tire_class(model: str, key: str):
+    from .. import tires
+
+    cls = getattr(tires, TIRE_MODELS[model], None)
+    if cls is None:
+        raise SpecError(f"{key}.model: tire model {model!r} ({TIRE_MODELS[model]}) is not available "
+                        "in this version of pendjax")
+    return cls
+
+
+def _tire_table(raw, key: str) -> dict:
+    table = dict(_table(raw, key))
+    if "model" not in table:
+        raise SpecError(f"{key}: a tire table needs 'model', one of {', '.join(map(repr, TIRE_MODELS))}")
+    model = _choice(table["model"], f"{key}.model", tuple(TIRE_MODELS))
+    fields = [f.name for f in dataclasses.fields(_tire_class(model, key))]
+    _known(table, key, ["model"] + fields)
+    for k, v in table.items():
+        if k != "model":
+            _number(v, f"{key}.{k}")
+    return table
+
+
+def _tires(table) -> dict:
+    table = _table(table, "tires")
+    _known(table, "tires", ("front", "rear"))
+    return {axle: _tire_table(raw, f"tires.{axle}") for axle, raw in table.items()}
+
+
+def _vehicle(table, tires: Mapping) -> dict:
+    table = _table(table, "vehicle")
+    preset = table.get("preset")
+    if preset is None:
+        _known(table, "vehicle", ("preset",) + VEHICLE_FIELDS)
+        for k in VEHICLE_REQUIRED:
+            if k not in table:
+                raise SpecError(f"vehicle: an explicit vehicle needs {', '.join(VEHICLE_REQUIRED)} "
+                                f"(or give 'preset', one of {', '.join(map(repr, PRESETS))}); "
+                                f"{k!r} is missing")
+        if "front" not in tires:
+            raise SpecError("tires.front: an explicit vehicle needs a [tires.front] table "
+                            "([tires.rear] defaults to the front tire)")
+    else:
+        _choice(preset, "vehicle.preset", tuple(PRESETS))
+    for k, v in table.items():
+        if k in VEHICLE_FIELDS:
+            _number(v, f"vehicle.{k}")
+    return table
+
+
+def _import(target: str, key: str):
+    import importlib
+
+    module, name = target.split(":")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as err:
+        raise SpecError(f"{key}: {target} is not available in this version of pendjax ({err})") from err
+
+
+def _model(vehicle: Mapping, tires: Mapping):
+    """Build the model; constructor errors are re-raised as SpecError naming the spec key."""
+    import inspect
+
+    from ..dynamics import RearSlipModel
+    from ..params import Vehicle
+
+    table = dict(vehicle)
+    fields = {k: float(table.pop(k)) for k in VEHICLE_FIELDS if k in table}
+    preset = table.pop("preset", None)
+    try:
+        if preset is None:
+            base = None
+            car = Vehicle(**fields)
+        else:
+            fn = _import(PRESETS[preset], "vehicle.preset")
+            params = inspect.signature(fn).parameters
+            for k, v in table.items():
+                if k not in params:
+                    raise SpecError(f"unknown key 'vehicle.{k}' for preset {preset!r}; allowed here: "
+                                    f"preset, {', '.join([*params, *VEHICLE_FIELDS])}")
+            base = fn(**table)
+            car = dataclasses.replace(base.vehicle, **fields) if fields else base.vehicle
+    except (TypeError, ValueError) as err:
+        if isinstance(err, SpecError):
+            raise
+        raise SpecError(f"vehicle: {err}") from err
+    built = {}
+    for axle in ("front", "rear"):
+        spec = tires.get(axle) or (tires.get("front") if axle == "rear" else None)
+        if spec is None:
+            built[axle] = getattr(base, axle)
+            continue
+        key = f"tires.{axle}" if axle in tires else "tires.front"
+        params = {k: float(v) for k, v in spec.items() if k != "model"}
+        try:
+            built[axle] = _tire_class(spec["model"], key)(**params)
+        except (TypeError, ValueError) as err:
+            raise SpecError(f"{key}: {err}") from err
+    return RearSlipModel(vehicle=car, front=built["front"], rear=built["rear"])
+
+
+def parse_spec(text: str, source: str = "<string>", *, check_model: bool = True) -> AtlasSpec:
+    """Parse and validate spec `text` (TOML); `source` names it in messages.
+
+    With `check_model`, the model is also built (so bad tire or vehicle values fail here) and every
+    sweep's load shifts are checked against the vehicle's static axle loads.
+    """
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError(f"{source}: not valid TOML: {err}") from err
+    _known(raw, "", ("title", "description", "vehicle", "tires", "grid", "numerics", "nominal",
+                     "sweep"))
+    if "vehicle" not in raw:
+        raise SpecError(f"{source}: missing [vehicle] table (give preset = "
+                        f"{' or '.join(map(repr, PRESETS))}, or m, Iz, lf, lr)")
+    sweeps_raw = _table(raw.get("sweep", {}), "sweep")
+    if not sweeps_raw:
+        raise SpecError(f"{source}: no sweeps; add at least one [sweep.<name>] table")
+    tires = _tires(raw.get("tires", {}))
+    nominal = _nominal(raw.get("nominal", {}))
+    spec = AtlasSpec(
+        text=text,
+        title=_text(raw.get("title", ""), "title"),
+        description=_text(raw.get("description", ""), "description"),
+        vehicle=MappingProxyType(_vehicle(raw["vehicle"], tires)),
+        tires=MappingProxyType(tires),
+        grid=_grid(raw.get("grid", {})),
+        numerics=_numerics(raw.get("numerics", {})),
+        nominal=MappingProxyType(nominal),
+        sweeps=tuple(_sweep(name, t, nominal) for name, t in sweeps_raw.items()),
+        source=source,
+    )
+    if check_model:
+        model = spec.model()
+        for s in spec.sweeps:
+            _check_load_shift(model, s)
+    return spec
+
+
+def _check_load_shift(model, sweep: Sweep) -> None:
+    v = model.vehicle
+    lo, hi = -float(v.lf) / float(v.l), float(v.lr) / float(v.l)
+    shift = sweep.values["load_shift"]
+    bad = (shift <= lo) | (shift >= hi)
+    if np.any(bad):
+        raise SpecError(f"sweep.{sweep.name}.load_shift: must be in ({lo:.4g}, {hi:.4g}) for this "
+                        f"vehicle (it may not unload an axle completely), got {float(shift[bad][0])!r}")
+
+
+def load_spec(path, *, check_model: bool = True) -> AtlasSpec:
+    """Read and validate the spec file at `path` (see `parse_spec`)."""
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise SpecError(f"cannot read spec {str(path)!r}: {err.strerror or err}") from err
+    return parse_spec(text, str(path), check_model=check_model)

@@ -1,0 +1,323 @@
+"""The `pendjax` command line: `pendjax atlas build|info|plot`.
+
+Each subcommand is one `add_<name>(subparsers)` function that declares its arguments and sets
+`func`; `ATLAS_COMMANDS` lists those of `pendjax atlas`, so a new one (e.g. `query`) is one more
+function appended there. Errors the user can fix (a bad spec, a foreign, damaged or incomplete file)
+print one line to stderr and exit with status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+# -- atlas build -----------------------------------------------------------------------------------
+
+
+def add_build(sub) -> None:
+    p = sub.add_parser("build", help="compute an atlas from a TOML sweep spec",
+                       description="Compute the stability atlas of SPEC into an HDF5 file. The file "
+                       "is written as OUT.part and renamed to OUT when complete; an interrupted "
+                       "build continues with --resume.")
+    p.add_argument("spec", type=pathlib.Path, help="sweep specification (TOML, e.g. atlas/paper.toml)")
+    p.add_argument("-o", "--output", type=pathlib.Path, default=None,
+                   help="output file (default: SPEC with the suffix .h5)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted OUT.part")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing OUT or OUT.part")
+    dist = p.add_mutually_exclusive_group()
+    dist.add_argument("--dask", metavar="ADDRESS", help="run chunks on the Dask scheduler at ADDRESS")
+    dist.add_argument("--workers", type=int, metavar="N",
+                      help="run chunks on a local Dask cluster of N worker processes")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_build)
+
+
+def run_build(args) -> int:
+    import contextlib
+
+    import jax
+
+    from .atlas import build_atlas, load_spec
+
+    spec = load_spec(args.spec)
+    if spec.numerics.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    out = args.output or args.spec.with_suffix(".h5")
+    if args.workers is not None and args.workers < 1:
+        raise SystemExit(f"pendjax: error: --workers must be >= 1, got {args.workers}")
+    if args.dask or args.workers:
+        from .atlas.cluster import dask_executor
+
+        context = dask_executor(args.dask, args.workers)
+    else:
+        context = contextlib.nullcontext(None)
+    with context as executor:
+        report = build_atlas(spec, out, resume=args.resume, overwrite=args.overwrite, executor=executor,
+                       progress=not args.quiet)
+    if report.conditions == 0:
+        print(f"{out}: already complete, nothing to do")
+    else:
+        print(f"{report.path}: {report.conditions} conditions in {report.seconds:.1f} s "
+              f"({report.rate:.2f} conditions/s), {report.path.stat().st_size / 1e6:.2f} MB")
+    return 0
+
+
+# -- atlas info ------------------------------------------------------------------------------------
+
+
+def add_info(sub) -> None:
+    p = sub.add_parser("info", help="describe an atlas file",
+                       description="Axes, sizes, completeness, spec and a table of region area and "
+                       "existence over each sweep.")
+    p.add_argument("file", type=pathlib.Path)
+    p.add_argument("--spec", action="store_true", help="also print the full spec text")
+    p.add_argument("--rows", type=int, default=12, help="rows per table (default 12)")
+    p.set_defaults(func=run_info)
+
+
+def run_info(args) -> int:
+    from .atlas.store import open_atlas
+
+    with open_atlas(args.file) as atlas:
+        print(describe(atlas, rows=args.rows))
+        if args.spec:
+            print("\n--- spec ---")
+            print(atlas.spec_text.rstrip())
+    return 0
+
+
+def _fmt(x) -> str:
+    return f"{x:.4g}" if x == x else "nan"
+
+
+def _unit(sweep, name) -> str:
+    unit = sweep.units(name)
+    return "" if unit == "1" else f" {unit}"
+
+
+def _axis_text(sweep, name) -> str:
+    values = sweep.axis(name)
+    if values.size == 1:
+        return f"{name} = {_fmt(values[0])}{_unit(sweep, name)}"
+    return f"{name} ({values.size}) {_fmt(values[0])}…{_fmt(values[-1])}{_unit(sweep, name)}"
+
+
+def describe(atlas, rows: int = 12) -> str:
+    """The text `pendjax atlas info` prints for an open `AtlasFile`."""
+    import numpy as np
+
+    a = atlas.attrs
+    done, total = atlas.progress()
+    size = atlas.path.stat().st_size / 1e6
+    lines = [f"{atlas.path}: {a['format']} v{a['format_version']}, "
+             f"{'complete' if atlas.complete else f'INCOMPLETE ({done}/{total})'}, {size:.2f} MB",
+             f"created {a.get('created', '?')}, completed {a.get('completed') or '-'}; "
+             + ", ".join(f"{k} {v}" for k, v in atlas.versions.items()),
+             f"spec {a.get('spec_source', '?')} (sha256 {str(a.get('spec_sha256', ''))[:12]}…)"]
+    for name in atlas.sweeps:
+        s = atlas[name]
+        grid = s.axis("beta_r"), s.axis("r")
+        lines += ["", f"sweep {name}: {s.size} conditions" + (f" — {s.description}" if s.description else ""),
+                  "  " + "; ".join(_axis_text(s, d) for d in (*s.dims, *s.ties)),
+                  f"  grid beta_r {grid[0].size} × r {grid[1].size} over [{_fmt(grid[0][0])}, "
+                  f"{_fmt(grid[0][-1])}] rad × [{_fmt(grid[1][0])}, {_fmt(grid[1][-1])}] rad/s"]
+        area, exists = s.read("area"), s.read("exists").astype(bool)
+        undecided = s.read("n_undecided")
+        lines.append(f"  stable equilibrium exists at {int(exists.sum())}/{exists.size} conditions; "
+                     f"area {_fmt(np.nanmin(area))}…{_fmt(np.nanmax(area))} rad^2/s; "
+                     f"{int(undecided.sum())} undecided grid points")
+        if "delta_c" in s.variables and s.read("delta_c").size == 1:
+            lines.append(f"  delta_c = {_fmt(float(s.read('delta_c').flat[0]))} rad, delta_c(-) = "
+                         f"{_fmt(float(s.read('delta_c_neg').flat[0]))} rad")
+        lines += _table(s, area, exists, undecided, rows)
+    return "\n".join(lines)
+
+
+def _table(s, area, exists, undecided, rows: int) -> list[str]:
+    """Rows of area/existence along each varying axis (means over the other axes)."""
+    import numpy as np
+
+    out = []
+    delta_c = s.read("delta_c") if "delta_c" in s.variables else None
+    for axis in s.varying or s.dims[:1]:
+        k = s.dims.index(axis)
+        other = tuple(i for i in range(len(s.dims)) if i != k)
+        values = s.axis(axis)
+        head = f"    {axis + ' [' + s.units(axis) + ']':>16} {'area [rad^2/s]':>15} {'exists':>7} {'undecided':>9}"
+        with_dc = delta_c is not None and axis != "delta"
+        out += ["", head + (f" {'delta_c [rad]':>13}" if with_dc else "")]
+        pick = np.unique(np.linspace(0, values.size - 1, min(rows, values.size)).round().astype(int))
+        for i in pick:
+            sl = lambda x: np.take(x, i, axis=k)
+            ar, ex = sl(area), sl(exists)
+            row = (f"    {_fmt(values[i]):>16} {_fmt(float(np.nanmean(ar))) if np.isfinite(ar).any() else 'nan':>15} "
+                   f"{f'{ex.mean():.0%}' if ex.size > 1 else ('yes' if ex.all() else 'no'):>7} "
+                   f"{int(sl(undecided).sum()):>9}")
+            if with_dc:
+                dc = np.take(delta_c, i, axis=k - ("delta" in s.dims[:k]))
+                row += f" {_fmt(float(np.nanmean(dc))) if np.isfinite(dc).any() else 'nan':>13}"
+            out.append(row)
+        averaged = [s.dims[i] for i in other if s.shape[i] > 1]
+        if averaged:
+            out.append(f"    (area and delta_c: means over {', '.join(averaged)}; exists: fraction)")
+    return out
+
+
+# -- atlas plot ------------------------------------------------------------------------------------
+
+
+def add_plot(sub) -> None:
+    p = sub.add_parser("plot", help="plot the stability surfaces of a one-axis sweep (Fig. 6)",
+                       description="The surfaces r_lo(beta_r; p) and r_hi(beta_r; p) of a sweep "
+                       "along one axis p, as PNG.")
+    p.add_argument("file", type=pathlib.Path)
+    p.add_argument("--sweep", required=True, help="name of a sweep with one varying axis")
+    p.add_argument("-o", "--output", type=pathlib.Path, default=None,
+                   help="PNG file (default: FILE_<sweep>.png beside FILE)")
+    p.add_argument("--style", choices=("surface", "lines", "map"), default="surface",
+                   help="two 3-D surfaces (default), a family of curves, or two colour maps")
+    p.add_argument("--dpi", type=int, default=150)
+    p.set_defaults(func=run_plot)
+
+
+def run_plot(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .atlas.plot import plot_sweep
+    from .atlas.store import open_atlas
+
+    out = args.output or args.file.with_name(f"{args.file.stem}_{args.sweep}.png")
+    with open_atlas(args.file) as atlas:
+        fig = plot_sweep(atlas[args.sweep], style=args.style)
+    fig.savefig(out, dpi=args.dpi, bbox_inches="tight")
+    print(out)
+    return 0
+
+
+# -- atlas query -----------------------------------------------------------------------------------
+
+QUERY_ARGS = ("beta_r", "r", "delta", "vx", "slip_f", "slip_r", "load_shift")
+"""The arguments (and CSV columns) of `pendjax atlas query`, as `pendjax.lookup.Lookup.classify`."""
+
+
+def add_query(sub) -> None:
+    p = sub.add_parser("query", help="classify states (STABLE / UNSTABLE_REGION_EXISTS / "
+                       "NO_STABLE_REGION) from an atlas",
+                       description="Label states (beta_r, r) at conditions by interpolating the "
+                       "atlas's stability surfaces, with the signed margin in rad/s (positive "
+                       "inside: the yaw-rate distance to the nearer surface). One query from the "
+                       "flags, or a CSV of logged samples whose columns are named as the flags with "
+                       "'_' (beta_r, r, delta, vx, slip_f, slip_r, load_shift); the output CSV adds "
+                       "the columns label and margin (rad/s). Units are SI (rad, rad/s, m/s, "
+                       "fractions) unless --deg.")
+    p.add_argument("file", type=pathlib.Path, help="atlas file (HDF5)")
+    units = {"beta_r": "rear-axle side slip, rad", "r": "yaw rate, rad/s", "delta": "steering, rad",
+             "vx": "speed, m/s", "slip_f": "front slip ratio", "slip_r": "rear slip ratio",
+             "load_shift": "load shift (fraction of the weight)"}
+    for name in QUERY_ARGS:
+        p.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
+                       metavar="X", help=units[name])
+    p.add_argument("--csv", type=pathlib.Path, default=None, metavar="SAMPLES",
+                   help="classify every row of this CSV file instead of one query")
+    p.add_argument("--out", type=pathlib.Path, default=None,
+                   help="write the CSV result here (default: stdout)")
+    p.add_argument("--deg", action="store_true",
+                   help="beta_r and delta in degrees and r in deg/s (flags and CSV columns); the "
+                   "margin stays in rad/s")
+    p.add_argument("--group", default=None, help="the sweep to use (default: chosen by coverage)")
+    p.add_argument("--out-of-range", choices=("error", "clip", "nan"), default="error",
+                   help="queries outside the atlas's axes: fail (default), clamp onto the axes, or "
+                   "label INVALID")
+    p.set_defaults(func=run_query)
+
+
+def run_query(args) -> int:
+    import csv
+    import math
+
+    import numpy as np
+
+    from .lookup import Label, Lookup
+
+    scale = {k: (math.pi / 180 if args.deg and k in ("beta_r", "r", "delta") else 1.0)
+             for k in QUERY_ARGS}
+    lookup = Lookup.open(args.file)
+    opts = dict(group=args.group, out_of_range=args.out_of_range)
+    flags = {k: getattr(args, k) for k in QUERY_ARGS if getattr(args, k) is not None}
+    try:
+        if args.csv is None:
+            if "beta_r" not in flags or "r" not in flags:
+                raise ValueError("give --beta-r and --r (or --csv SAMPLES)")
+            q = {k: v * scale[k] for k, v in flags.items()}
+            label, margin = lookup.classify(**q, **opts)
+            sweep = lookup.sweep_for(**q, group=args.group)
+            print(f"{label.name} margin {margin:+.6g} rad/s (sweep {sweep})")
+            return 0
+        if flags:
+            raise ValueError(f"--csv takes its values from the file; drop --{next(iter(flags))}")
+        with open(args.csv, newline="") as f:
+            rows = list(csv.DictReader(f))
+            header = list(rows[0]) if rows else []
+        unknown = [c for c in header if c not in QUERY_ARGS]
+        if unknown or "beta_r" not in header or "r" not in header:
+            raise ValueError(f"{args.csv}: columns must be among {', '.join(QUERY_ARGS)} and include "
+                             f"beta_r and r; got {', '.join(header) or 'no header'}")
+        cells = lambda c: np.array([float(row[c]) if row[c].strip() else np.nan for row in rows])
+        label, margin = lookup.classify(**{c: cells(c) * scale[c] for c in header}, **opts)
+    except ValueError as err:
+        print(f"pendjax: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    out = open(args.out, "w", newline="") if args.out else sys.stdout
+    try:
+        writer = csv.writer(out)
+        writer.writerow(header + ["label", "margin"])
+        for row, lab, m in zip(rows, label.tolist(), margin.tolist()):
+            writer.writerow([row[c] for c in header] + [Label(lab).name, repr(m)])
+    finally:
+        if args.out:
+            out.close()
+    return 0
+
+
+# -- the entry point -------------------------------------------------------------------------------
+
+ATLAS_COMMANDS = [add_build, add_info, add_plot, add_query]
+"""The `pendjax atlas` subcommands: each adds its parser to the subparsers it is given."""
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pendjax", description="Stable regions of a car's "
+                                     "yaw/lateral motion. Units are SI throughout.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    atlas = sub.add_parser("atlas", help="precomputed stability surfaces over a sweep (HDF5)",
+                           description="Build, inspect and plot stability atlases.")
+    atlas_sub = atlas.add_subparsers(dest="atlas_command", required=True, metavar="SUBCOMMAND")
+    for add in ATLAS_COMMANDS:
+        add(atlas_sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the `pendjax` command; returns the exit status."""
+    args = make_parser().parse_args(argv)
+    from .atlas.spec import SpecError
+    from .atlas.store import AtlasError
+
+    try:
+        return args.func(args) or 0
+    except (AtlasError, SpecError) as err:
+        print(f"pendjax: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("pendjax: interrupted; continue with --resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

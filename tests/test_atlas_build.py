@@ -1,0 +1,195 @@
+"""Building atlases with the real region engine: the file holds the in-memory `stable_region`
+results, a build killed with SIGKILL resumes to the same contents, a Dask build equals the local
+one, and the CLI plots the Fig. 6 surfaces."""
+
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+import xarray as xr
+
+import pendjax as pj
+from pendjax.atlas import build as atlas_build
+from pendjax.atlas import store
+from pendjax.atlas.spec import load_spec
+from pendjax.cli import main
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TINY = ROOT / "atlas" / "tiny.toml"
+
+# A steering sweep of 8 conditions in chunks of 1, no δ_c: long enough to be killed mid-way.
+SMALL = TINY.read_text().replace("chunk = 2", "chunk = 1").replace("critical = true", "critical = false")
+SMALL = SMALL.replace("delta = [0.0, 0.04]", "delta = { start = -0.06, stop = 0.06, num = 8 }")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def jax_cache(tmp_path_factory):
+    """One persistent JAX compilation cache for the build subprocesses (and their Dask workers)."""
+    return {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path_factory.mktemp("jax-cache")),
+            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+
+
+def cli(env, *args):
+    """Run `python -m pendjax.cli` in a fresh process (one CPU device, as a user would)."""
+    return subprocess.run([sys.executable, "-m", "pendjax.cli", *map(str, args)], capture_output=True,
+                          text=True, cwd=ROOT, env=env)
+
+
+def contents(path):
+    """Every dataset and attribute of an HDF5 file, less the creation/completion times."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        out["/"] = {k: v for k, v in f.attrs.items() if k not in ("created", "completed", "spec_source")}
+        f.visititems(lambda name, obj: out.__setitem__(name, obj[...]) if isinstance(obj, h5py.Dataset) else None)
+    return out
+
+
+def assert_same_contents(a, b):
+    ca, cb = contents(a), contents(b)
+    assert ca.keys() == cb.keys()
+    for k in ca:
+        if k == "/":
+            assert ca[k].keys() == cb[k].keys()
+            for attr in ca[k]:
+                np.testing.assert_array_equal(ca[k][attr], cb[k][attr], err_msg=attr)
+        else:
+            np.testing.assert_array_equal(ca[k], cb[k], err_msg=k)  # NaN == NaN here, bit for bit
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("build") / "tiny.h5"
+    report = atlas_build.build_atlas(TINY, out, progress=False)
+    assert report.path == out and report.conditions == 4 + 3
+    return out
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory, jax_cache):
+    """(spec path, an uninterrupted CLI build of SMALL)."""
+    d = tmp_path_factory.mktemp("small")
+    spec = d / "small.toml"
+    spec.write_text(SMALL)
+    proc = cli(jax_cache, "atlas", "build", spec, "-o", d / "ref.h5", "-q")
+    assert proc.returncode == 0, proc.stderr
+    return spec, d / "ref.h5"
+
+
+def test_atlas_holds_the_in_memory_stable_region_results(tiny):
+    spec = load_spec(TINY)
+    model = spec.model()
+    grid = pj.StateGrid(beta_r=spec.grid.beta_r, r=spec.grid.r)
+    with store.open_atlas(tiny) as atlas:
+        for sweep in spec.sweeps:
+            values = sweep.conditions()
+            cond = pj.Condition(**{k: v.reshape(sweep.shape) for k, v in values.items()})
+            region = pj.stable_region(model, cond, grid=grid, method=spec.numerics.method)
+            s = atlas[sweep.name]
+            np.testing.assert_array_equal(s.read("labels"), np.asarray(region.labels))
+            for var, want in [("r_lo", region.r_lo), ("r_hi", region.r_hi), ("area", region.area),
+                              ("eq_beta_r", region.equilibria.points[..., 0]),
+                              ("eq_r", region.equilibria.points[..., 1]),
+                              ("eq_eig_re", region.equilibria.eigvals.real)]:
+                np.testing.assert_allclose(s.read(var), np.asarray(want), rtol=1e-12, atol=1e-12,
+                                           err_msg=var)
+            np.testing.assert_array_equal(s.read("eq_kind"), np.asarray(region.equilibria.kind))
+            np.testing.assert_array_equal(s.read("n_undecided"), np.asarray(region.counts[..., 2]))
+            np.testing.assert_array_equal(s.read("primary"), np.asarray(region.primary))
+            stable = np.asarray(region.equilibria.valid & (region.equilibria.kind == pj.STABLE))
+            np.testing.assert_array_equal(s.read("exists"), stable.any(-1))
+            # δ_c over (v_x, s_f, s_r, ΔF); batches of the chunk size reuse the build's compilation
+            red = {k: np.take(v.reshape(sweep.shape), 0, axis=0).ravel() for k, v in values.items()}
+            red = {k: np.resize(v, spec.numerics.chunk) for k, v in red.items()}
+            red["delta"] = np.zeros_like(red["delta"])
+            window = (spec.grid.beta_r[:2], spec.grid.r[:2])
+            n = s.read("delta_c").size
+            for var, side in (("delta_c", 1), ("delta_c_neg", -1)):
+                dc = pj.critical_steering(model, pj.Condition(**red), side=side, window=window)
+                np.testing.assert_allclose(s.read(var).ravel(), np.asarray(dc)[:n], rtol=1e-12,
+                                           equal_nan=True, err_msg=var)
+
+
+def test_xarray_reads_the_built_atlas(tiny):
+    ds = xr.open_dataset(tiny, engine="h5netcdf", group="delta")
+    assert ds.labels.dims == ("delta", "vx", "slip_f", "slip_r", "load_shift", "beta_r", "r")
+    with store.open_atlas(tiny) as atlas:
+        np.testing.assert_array_equal(ds.labels.values, atlas["delta"].read("labels"))
+        np.testing.assert_array_equal(ds.area.values, atlas["delta"].read("area"))
+    np.testing.assert_array_equal(ds.delta.values, [0.0, 0.04])
+    assert int(ds.labels.min()) >= store.UNDECIDED
+
+
+def test_existing_output_or_part_file_is_not_overwritten_silently(tiny, tmp_path):
+    with pytest.raises(store.AtlasError, match=r"tiny\.h5: exists; pass --overwrite"):
+        atlas_build.build_atlas(TINY, tiny, progress=False)
+    part = tmp_path / "x.h5.part"
+    part.write_bytes(b"")
+    with pytest.raises(store.AtlasError, match=r"x\.h5\.part: an interrupted build exists; pass --resume"):
+        atlas_build.build_atlas(TINY, tmp_path / "x.h5", progress=False)
+    report = atlas_build.build_atlas(TINY, tiny, resume=True, progress=False)
+    assert report.conditions == 0  # already complete
+
+
+@pytest.mark.slow
+def test_killed_build_resumes_to_the_same_file(small, tmp_path, jax_cache):
+    spec, ref = small
+    out = tmp_path / "killed.h5"
+    part = atlas_build.part_path(out)
+    proc = subprocess.Popen([sys.executable, "-m", "pendjax.cli", "atlas", "build", str(spec), "-o",
+                             str(out), "-q"], cwd=ROOT, env=jax_cache,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    done, total = 0, 10  # 8 steering + 2 slip conditions
+    try:
+        while proc.poll() is None:
+            if part.exists():
+                try:
+                    done, total = store.progress(part)
+                except store.AtlasError:  # caught mid-write: look again
+                    time.sleep(0.02)
+                    continue
+                if done >= 2:
+                    os.kill(proc.pid, signal.SIGKILL)
+                    break
+            time.sleep(0.02)
+    finally:
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the build finished before it could be killed"
+    assert 2 <= done < total and not out.exists()
+    # the interrupted file is refused, by the reader and by `atlas info`
+    with pytest.raises(store.AtlasError, match=r"incomplete atlas \(\d of 10 conditions written"):
+        store.open_atlas(part)
+    info = cli(jax_cache, "atlas", "info", part)
+    assert info.returncode == 2 and "incomplete atlas" in info.stderr and "Traceback" not in info.stderr
+    # without --resume the build refuses to touch it; with --resume it finishes the job
+    again = cli(jax_cache, "atlas", "build", spec, "-o", out, "-q")
+    assert again.returncode == 2 and "--resume" in again.stderr
+    resumed = cli(jax_cache, "atlas", "build", spec, "-o", out, "-q", "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert int(resumed.stdout.split(": ")[1].split()[0]) <= total - done + 1  # at most one chunk redone
+    assert out.exists() and not part.exists()
+    assert_same_contents(out, ref)
+
+
+@pytest.mark.slow
+def test_dask_build_equals_local_build(small, tmp_path, jax_cache):
+    pytest.importorskip("distributed")
+    spec, ref = small
+    out = tmp_path / "dask.h5"
+    proc = cli(jax_cache, "atlas", "build", spec, "-o", out, "-q", "--workers", 2)
+    assert proc.returncode == 0, proc.stderr
+    assert_same_contents(out, ref)
+
+
+def test_cli_plots_fig6_surfaces_as_png(tiny, tmp_path, capsys):
+    for style in ("surface", "lines", "map"):
+        png = tmp_path / f"delta_{style}.png"
+        assert main(["atlas", "plot", str(tiny), "--sweep", "delta", "--style", style, "-o", str(png)]) == 0
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["atlas", "plot", str(tiny), "--sweep", "nope"]) == 2
+    assert "no sweep 'nope'; it has delta, slip" in capsys.readouterr().err

@@ -1,0 +1,123 @@
+"""Atlas sweep specs: the shipped files parse, and every malformed spec is refused by an error that
+names the key, the offending value and what is allowed."""
+
+import pathlib
+
+import numpy as np
+import pytest
+
+from pendjax.atlas.spec import AXES, NOMINAL, SpecError, load_spec, parse_spec
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+BASE = """
+[vehicle]
+m = 2000.0
+Iz = 3500.0
+lf = 1.3
+lr = 1.5
+
+[tires.front]
+model = "magic"
+B = 10.0
+C = 1.9
+E = 0.97
+"""
+
+
+def spec_with(extra: str, base: str = BASE):
+    return parse_spec(base + extra, "test.toml")
+
+
+def test_tiny_spec_has_two_sweeps_with_a_tied_slip_axis():
+    spec = load_spec(ROOT / "atlas" / "tiny.toml")
+    delta, slip = spec.sweeps
+    assert delta.dims == AXES and delta.shape == (2, 1, 1, 1, 1) and delta.varying == ("delta",)
+    assert slip.dims == ("delta", "vx", "slip_f", "load_shift") and dict(slip.ties) == {"slip_r": "slip_f"}
+    cond = slip.conditions()
+    np.testing.assert_array_equal(cond["slip_r"], cond["slip_f"])
+    np.testing.assert_array_equal(cond["slip_f"], [0.0, 0.1])
+    assert spec.grid.beta_r == (-0.5, 0.5, 32) and spec.numerics.chunk == 2
+    assert spec.model().rear.B == 10.0  # rear tire defaults to the front one
+
+
+def test_paper_spec_holds_the_four_fig6_sweeps_around_the_nominal_point():
+    spec = load_spec(ROOT / "atlas" / "paper.toml")
+    names = [s.name for s in spec.sweeps]
+    for name, axis in [("delta", "delta"), ("vx", "vx"), ("slip", "slip_f"), ("load_shift", "load_shift")]:
+        sweep = spec.sweep(name)
+        assert sweep.varying == (axis,), name
+        for other in set(AXES) - {axis} - set(sweep.ties):
+            assert sweep.values[other].tolist() == [NOMINAL[other]], (name, other)
+    assert spec.sweep("slip").ties == {"slip_r": "slip_f"}
+    assert "full" in names and len(spec.sweep("full").varying) == 5
+
+
+def test_range_table_and_single_value_axes():
+    spec = spec_with("[sweep.a]\nvx = {start = 10, stop = 30, num = 5}\ndelta = 0.01\n")
+    s = spec.sweep("a")
+    np.testing.assert_allclose(s.values["vx"], [10, 15, 20, 25, 30])
+    assert s.values["delta"].tolist() == [0.01] and s.size == 5
+
+
+def test_explicit_vehicle_with_separate_rear_tire_and_nominal_override():
+    spec = spec_with('[tires.rear]\nmodel = "linear"\nC_alpha = 12.0\n[nominal]\nvx = 20\n[sweep.a]\ndelta = [0.0]\n')
+    model = spec.model()
+    assert type(model.rear).__name__ == "Linear" and model.rear.C_alpha == 12.0
+    assert spec.sweep("a").values["vx"].tolist() == [20.0]
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        ("[sweep.a]\nvz = 3\n", r"unknown key 'sweep\.a\.vz'; allowed here: delta, vx"),
+        ("[numerics]\nchunk = 'big'\n[sweep.a]\n", r"numerics\.chunk: expected an integer, got 'big' \(str\)"),
+        ("[numerics]\ndtype = 'float16'\n[sweep.a]\n", r"numerics\.dtype: must be one of 'float64', 'float32', got 'float16'"),
+        ("[sweep.a]\nvx = []\n", r"sweep\.a\.vx: axis is empty"),
+        ("[sweep.a]\nvx = -5.0\n", r"sweep\.a\.vx: must be a speed > 0 m/s, got -5\.0"),
+        ("[sweep.a]\nvx = [10.0, 30.0, 20.0]\n",
+         r"sweep\.a\.vx: axis must be strictly increasing, got \[10\.0, 30\.0, 20\.0\] \(value 20\.0 at position 2"),
+        ("[sweep.a]\nvx = {start = 30, stop = 10, num = 3}\n", r"sweep\.a\.vx: axis must be strictly increasing: stop"),
+        ("[sweep.a]\nslip_f = [0.0, 1.5]\n", r"sweep\.a\.slip_f: must be a slip ratio in \[-1, 1\], got 1\.5"),
+        ("[sweep.a]\nvx = true\n", r"sweep\.a\.vx: expected a number, a list of numbers or a \{start, stop, num\} table, got True"),
+        ("[sweep.a]\nvx = {start = 10, stop = 30}\n", r"sweep\.a\.vx: a range table needs start, stop and num; 'num' is missing"),
+        ("[sweep.a]\nvx = {start = 10, stop = 30, num = 0}\n", r"sweep\.a\.vx\.num: must be an integer >= 1, got 0"),
+        ("[sweep.a]\nslip_r = 'slip_x'\n", r"sweep\.a\.slip_r: an axis may be tied .* got slip_r = 'slip_x'"),
+        ("[sweep.a]\nload_shift = [0.0, 0.6]\n",
+         r"sweep\.a\.load_shift: must be in \(-0\.4643, 0\.5357\) for this vehicle.*got 0\.6"),
+        ("[grid]\nr = {start = -1, stop = 1, num = 1}\n[sweep.a]\n", r"grid\.r\.num: must be an integer >= 2, got 1"),
+        ("[nominal]\nvx = 0\n[sweep.a]\n", r"nominal\.vx: must be a speed > 0 m/s, got 0\.0"),
+        ("", r"test\.toml: no sweeps; add at least one \[sweep\.<name>\] table"),
+        ("[sweep.a]\ndelta = [0.0\n", r"test\.toml: not valid TOML"),
+    ],
+)
+def test_malformed_spec_names_key_value_and_what_is_allowed(extra, match):
+    with pytest.raises(SpecError, match=match):
+        spec_with(extra)
+
+
+@pytest.mark.parametrize(
+    "base, match",
+    [
+        (BASE.replace("B = 10.0", "B = -1.0"), r"tires\.front: MagicFormula\.B must be > 0, got -1\.0"),
+        (BASE.replace("B = 10.0", "Q = 1.0"), r"unknown key 'tires\.front\.Q'; allowed here: model, B, C"),
+        (BASE.replace('"magic"', '"slick"'), r"tires\.front\.model: must be one of 'linear', 'magic'.*got 'slick'"),
+        (BASE.replace("m = 2000.0", "m = -3.0"), r"vehicle: Vehicle\.m must be > 0, got -3\.0"),
+        (BASE.replace("m = 2000.0", "m = '2t'"), r"vehicle\.m: expected a number, got '2t' \(str\)"),
+        (BASE.replace("Iz = 3500.0\n", ""), r"vehicle: an explicit vehicle needs m, Iz, lf, lr.*'Iz' is missing"),
+        ('[vehicle]\npreset = "beetle"\n', r"vehicle\.preset: must be one of 'ford_explorer'.*got 'beetle'"),
+    ],
+)
+def test_bad_vehicle_or_tire_names_the_key(base, match):
+    with pytest.raises(SpecError, match=match):
+        spec_with("[sweep.a]\n", base)
+
+
+def test_unknown_top_level_key_lists_the_allowed_tables():
+    with pytest.raises(SpecError, match=r"unknown key 'colour'; allowed here: title, description, vehicle"):
+        parse_spec("colour = 1\n" + BASE + "[sweep.a]\n")
+
+
+def test_missing_spec_file_is_a_spec_error(tmp_path):
+    with pytest.raises(SpecError, match=r"cannot read spec .*nothing\.toml"):
+        load_spec(tmp_path / "nothing.toml")
