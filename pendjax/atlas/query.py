@@ -1,0 +1,159 @@
+"""`Atlas`: the online classifier over an atlas file, in JAX (jitted, batched, differentiable).
+
+`Atlas.open(path)` loads the stability surfaces (`r_lo`, `r_hi`, `exists`) of every sweep of an
+atlas file; `atlas.classify(beta_r, r, vx=..., ...)` labels states and gives their signed yaw-rate
+margin, interpolated multilinearly over the condition axes and linearly in β_r. The algorithm is
+stated in `pendjax._interp` (shared with the numpy-only `pendjax.lookup`, which gives the same
+answers): labels are `Label.STABLE`, `UNSTABLE_REGION_EXISTS`, `NO_STABLE_REGION` (spec/model.md
+§5) and `INVALID` (NaN input, or an out-of-range query with `out_of_range="nan"`).
+
+The margin is differentiable in the state and in the condition (`jax.grad` works: it is
+multilinear inside each atlas cell), so a controller can use its gradient.
+
+    atlas = pj.Atlas.open("atlas/paper.h5")
+    label, margin = atlas.classify(0.02, 0.1, vx=30.0)            # the "vx" sweep
+    g = jax.grad(lambda r: atlas.classify(0.02, r, vx=30.0, group="vx").margin)(0.1)
+"""
+
+from __future__ import annotations
+
+import functools
+import types
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _interp
+from .._interp import Classification, Label
+from ..lookup import read_sweeps
+
+__all__ = ["Atlas", "Label", "Classification"]
+
+def _cell(axis, xc, a0: float, inv_step):
+    """Cell i with axis[i] <= xc < axis[i+1] (i = n−2 at the last node): on a uniform axis a
+    floor guess corrected by one comparison each way (exact), else bisection."""
+    n = axis.shape[0]
+    if inv_step is None:
+        return jnp.clip(jnp.searchsorted(axis, xc, side="right") - 1, 0, n - 2)
+    g = jnp.clip(jnp.floor((xc - a0) * inv_step).astype(jnp.int32), 0, n - 2)
+    g = g - (xc < axis[g])
+    return g + ((xc >= axis[g + 1]) & (g < n - 2))
+
+
+JNP = types.SimpleNamespace(
+    **{k: getattr(jnp, k) for k in ("asarray", "isfinite", "minimum", "abs", "clip", "where",
+                                    "logical_not", "inf", "nan")},
+    cell=_cell, gather=lambda rows, k: tuple(c[k] for c in rows))
+"""jax.numpy as the `xp` of `_interp.evaluate` (gathers of 1-D columns and arithmetic cell
+search: both several times faster on XLA:CPU than row gathers and `jnp.searchsorted`)."""
+
+
+CHUNK = 2048
+"""Queries per step of a large batch (`lax.map` over chunks keeps the corner gathers in cache:
+about twice the throughput of one pass over 10^6 queries on XLA:CPU)."""
+
+
+@functools.partial(jax.jit, static_argnums=(0, 5))
+def _evaluate(meta, data, beta_r, r, cond, out_of_range):
+    names = [k for k, v in cond.items() if v is not None]
+    args = [jnp.asarray(a, dtype=float) for a in (beta_r, r, *(cond[k] for k in names))]
+    shape = jnp.broadcast_shapes(*(a.shape for a in args))
+    size = int(np.prod(shape, dtype=np.int64))
+
+    def run(b, rr, *values):
+        label, margin, ok = _interp.evaluate(JNP, meta, data, b, rr, dict(zip(names, values)),
+                                             out_of_range)
+        return label.astype(jnp.int8), margin, ok
+
+    if size <= CHUNK:
+        return run(*args)
+    pad = -size % CHUNK
+    flat = [jnp.pad(jnp.broadcast_to(a, shape).reshape(-1), (0, pad), mode="edge").reshape(-1, CHUNK)
+            for a in args]
+    out = jax.lax.map(lambda xs: run(*xs), flat)
+    return tuple(x.reshape(-1)[:size].reshape(shape) for x in out)
+
+
+def _traced(*values) -> bool:
+    return any(isinstance(v, jax.core.Tracer) for v in values)
+
+
+@jax.tree_util.register_pytree_node_class
+class Atlas:
+    """The stability surfaces of an atlas file as JAX arrays (a pytree: pass it through `jit`).
+
+    **Attributes:** `metas` (static `SweepMeta` of each sweep), `data` (their arrays, the pytree's
+    leaves), `group` (the default sweep of `classify`, or None), `path`.
+    """
+
+    def __init__(self, metas: tuple, data: tuple, group: str | None = None, path: str = ""):
+        self.metas, self.data, self.group, self.path = tuple(metas), tuple(data), group, path
+        self._index = {m.name: k for k, m in enumerate(self.metas)}
+
+    def tree_flatten(self):
+        return self.data, (self.metas, self.group, self.path)
+
+    @classmethod
+    def tree_unflatten(cls, aux, data):
+        return cls(aux[0], data, *aux[1:])
+
+    @classmethod
+    def open(cls, path, group: str | None = None) -> "Atlas":
+        """Load an atlas file: every sweep, or only `group` (then the default of `classify`).
+
+        Raises `AtlasError` for a missing, foreign, damaged or incomplete file (the message says
+        how to finish an interrupted build) or an unknown group.
+        """
+        sweeps = read_sweeps(path, group)
+        metas = tuple(m for m, _ in sweeps.values())
+        data = tuple(jax.tree.map(jnp.asarray, d) for _, d in sweeps.values())
+        return cls(metas=metas, data=data, group=group, path=str(path))
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        return tuple(m.name for m in self.metas)
+
+    def classify(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None,
+                 load_shift=None, group: str | None = None,
+                 out_of_range: str = "error") -> Classification:
+        """Label and signed margin of states (β_r rad, r rad/s) at conditions (SI units).
+
+        **Arguments:**
+        - `beta_r`, `r`, and the condition axes `delta` (rad), `vx` (m/s), `slip_f`, `slip_r`,
+          `load_shift` (fractions): arrays that broadcast together. An omitted axis takes the
+          sweep's value where the sweep holds it fixed (or tied to another axis).
+        - `group`: the sweep to use; default the one given to `open`, else the first sweep (fewest
+          varying axes first, then file order) that takes these arguments and covers every query,
+          or where none covers all, the one covering most. Under `jit`/`grad`/`vmap` the values
+          are not known, so an atlas with several sweeps needs `group`.
+        - `out_of_range`: "error" (raise `OutOfRange`; under `jit`, an `equinox` runtime error),
+          "clip" or "nan"; see `pendjax._interp`.
+
+        **Returns:** `Classification(label, margin)`: int8 codes of `Label` and margins in rad/s
+        (> 0 inside; −inf where no column is stable; NaN where INVALID).
+        """
+        cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
+        metas = dict(zip(self._index, self.metas))
+        traced = _traced(beta_r, r, *cond.values())
+        name = group or self.group
+        if name is None and len(metas) > 1 and traced:
+            raise ValueError(f"this atlas has several sweeps ({', '.join(metas)}): pass group= "
+                             "when classify runs under jit, grad or vmap")
+        if name is None or name not in metas:
+            as_np = lambda v: None if v is None else np.asarray(v)
+            name = _interp.choose(_interp.NUMPY, metas, as_np(beta_r), as_np(r),
+                                  {k: as_np(v) for k, v in cond.items()}, name)
+        k = self._index[name]
+        label, margin, ok = _evaluate(self.metas[k], self.data[k], beta_r, r, cond, out_of_range)
+        if out_of_range == "error":
+            if traced:
+                margin = eqx.error_if(margin, jnp.logical_not(ok),
+                                      f"query outside the axes of sweep {name!r} "
+                                      "(out_of_range='error')")
+            else:
+                _interp.check_inside(self.metas[k], np.asarray(ok), np.asarray(beta_r),
+                                     np.asarray(r), {a: None if v is None else np.asarray(v)
+                                                     for a, v in cond.items()})
+        return Classification(label, margin)

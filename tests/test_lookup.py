@@ -1,0 +1,219 @@
+"""The numpy-only classifier (`pendjax.lookup`) on a synthetic atlas whose stability surfaces are
+linear in every axis, so multilinear interpolation must reproduce them exactly off the grid; also
+the jax-free import, NaN and out-of-range handling, and the sweep choice."""
+
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pendjax.atlas import build as atlas_build
+from pendjax.atlas import store
+from pendjax.atlas.spec import parse_spec
+from pendjax import lookup as lookup_module
+from pendjax.lookup import Label, Lookup, OutOfRange
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+TINY = (ROOT / "atlas" / "tiny.toml").read_text()
+SPEC = TINY[: TINY.index("[grid]")] + """
+[grid]
+beta_r = { start = -0.5, stop = 0.5, num = 9 }
+r = { start = -1.5, stop = 1.5, num = 13 }
+[numerics]
+critical = false
+[sweep.vx]
+vx = [10.0, 20.0, 30.0, 40.0]
+[sweep.slip]
+slip_f = [0.0, 0.1]
+slip_r = "slip_f"
+[sweep.full]
+delta = [-0.04, 0.0, 0.04]
+vx = [15.0, 25.0, 35.0]
+slip_f = [-0.1, 0.1]
+slip_r = [-0.1, 0.1]
+load_shift = [-0.1, 0.0, 0.1]
+"""
+
+BETA_EDGE = 0.3
+"""Columns with β_r above this hold no stable point (NaN surfaces)."""
+
+
+def surfaces(beta_r, delta, vx, slip_f, slip_r, load_shift):
+    """The synthetic (r_lo, r_hi), linear in every argument (rad/s)."""
+    r_lo = -1.0 + 0.4 * beta_r + 0.01 * (vx - 25.0) + 2.0 * delta + 0.5 * slip_f
+    r_hi = 1.0 - 0.3 * beta_r - 0.01 * (vx - 25.0) + 2.0 * delta - 0.3 * slip_r + 0.2 * load_shift
+    return r_lo, r_hi
+
+
+def no_equilibrium(vx):
+    """Conditions of the synthetic atlas without a stable equilibrium."""
+    return vx >= 40.0
+
+
+def write_synthetic(path, spec_text: str = SPEC) -> pathlib.Path:
+    """An atlas at `path` with the layout of `spec_text` and the synthetic `surfaces` (labels
+    consistent with them, nothing computed); returns the path."""
+    spec = parse_spec(spec_text, check_model=False)
+    part = atlas_build.part_path(path)
+    beta_r, r = spec.grid.axes()
+    with store.AtlasWriter.create(part, atlas_build.layouts(spec, 2), spec_text=spec.text,
+                                  spec_sha256=spec.sha256) as writer:
+        for sweep in spec.sweeps:
+            c = sweep.conditions()
+            n = sweep.size
+            args = [c[a][:, None] for a in ("delta", "vx", "slip_f", "slip_r", "load_shift")]
+            r_lo, r_hi = surfaces(beta_r[None, :], *args)
+            gone = (beta_r[None, :] > BETA_EDGE) | no_equilibrium(c["vx"])[:, None]
+            r_lo, r_hi = np.where(gone, np.nan, r_lo), np.where(gone, np.nan, r_hi)
+            inside = (r[None, None, :] >= r_lo[..., None]) & (r[None, None, :] <= r_hi[..., None])
+            exists = (~no_equilibrium(c["vx"])).astype(np.int8)
+            arrays = {
+                "labels": np.where(inside, 0, -1).astype(np.int8), "r_lo": r_lo, "r_hi": r_hi,
+                "multi_interval": np.zeros((n, beta_r.size), np.int8),
+                "area": np.zeros(n), "exists": exists, "primary": exists - 1,
+                "n_stable": inside.sum((1, 2)), "n_diverged": (~inside).sum((1, 2)),
+                "n_undecided": np.zeros(n, int),
+                "eq_beta_r": np.zeros((n, 2)), "eq_r": np.zeros((n, 2)),
+                "eq_kind": np.zeros((n, 2), np.int8), "eq_eig_re": np.zeros((n, 2, 2)),
+                "eq_eig_im": np.zeros((n, 2, 2)),
+            }
+            writer.write(sweep.name, "region", np.arange(n), arrays)
+            if spec.numerics.critical:
+                m = int(np.prod(atlas_build.job_shape(sweep, "critical")))
+                writer.write(sweep.name, "critical", np.arange(m),
+                             {"delta_c": np.zeros(m), "delta_c_neg": np.zeros(m)})
+        return writer.finish(path)
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    return write_synthetic(tmp_path_factory.mktemp("atlas") / "synthetic.h5")
+
+
+def random_full_queries(rng, n):
+    """Queries inside the "full" sweep, β_r within the columns that hold stable points."""
+    return dict(beta_r=rng.uniform(-0.5, 0.25, n), r=rng.uniform(-1.5, 1.5, n),
+                delta=rng.uniform(-0.04, 0.04, n), vx=rng.uniform(15, 35, n),
+                slip_f=rng.uniform(-0.1, 0.1, n), slip_r=rng.uniform(-0.1, 0.1, n),
+                load_shift=rng.uniform(-0.1, 0.1, n))
+
+
+def test_margin_reproduces_linear_surfaces_off_grid(synthetic):
+    q = random_full_queries(np.random.default_rng(1), 500)
+    lo, hi = surfaces(q["beta_r"], q["delta"], q["vx"], q["slip_f"], q["slip_r"], q["load_shift"])
+    out = Lookup.open(synthetic).classify(**q)
+    expected = np.minimum(q["r"] - lo, hi - q["r"])
+    np.testing.assert_allclose(out.margin, expected, atol=1e-12)
+    np.testing.assert_array_equal(out.label, np.where(expected >= 0, Label.STABLE,
+                                                      Label.UNSTABLE_REGION_EXISTS))
+
+
+def test_scalar_path_equals_array_path(synthetic):
+    atlas = Lookup.open(synthetic)
+    q = random_full_queries(np.random.default_rng(2), 40)
+    batch = atlas.classify(**q)
+    for k in range(40):
+        one = atlas.classify(**{name: float(v[k]) for name, v in q.items()})
+        assert isinstance(one.label, Label) and isinstance(one.margin, float)
+        assert one.label == batch.label[k] and one.margin == batch.margin[k]
+
+
+def test_chunked_batches_equal_one_pass(synthetic, monkeypatch):
+    atlas = Lookup.open(synthetic)
+    q = random_full_queries(np.random.default_rng(6), 300)
+    whole = atlas.classify(**q)
+    monkeypatch.setattr(lookup_module, "CHUNK", 64)
+    chunked = atlas.classify(**{k: v.reshape(3, 100) for k, v in q.items()})
+    np.testing.assert_array_equal(chunked.label.ravel(), whole.label)
+    np.testing.assert_array_equal(chunked.margin.ravel(), whole.margin)
+
+
+def test_nan_columns_and_missing_equilibria(synthetic):
+    atlas = Lookup.open(synthetic, group="vx")
+    # β_r nodes are 0.125 apart; columns above 0.3 (nodes 0.375, 0.5) are empty: the surfaces
+    # are taken from the stable node up to half-way, none beyond.
+    near, far = atlas.classify(np.array([0.31, 0.33]), 0.0, vx=20.0)
+    assert near.tolist() == [Label.STABLE, Label.UNSTABLE_REGION_EXISTS]
+    assert far[1] == -np.inf
+    # exists is 0 at vx = 40 and 1 at vx = 30: NO_STABLE_REGION beyond half-way.
+    label, margin = atlas.classify(0.0, 0.0, vx=np.array([34.9, 35.1, 40.0]))
+    assert label.tolist() == [Label.STABLE, Label.NO_STABLE_REGION, Label.NO_STABLE_REGION]
+    np.testing.assert_allclose(margin[0], np.minimum(*[s * x for s, x in zip(
+        (-1, 1), surfaces(0.0, 0.0, 30.0, 0.0, 0.0, 0.0))]))
+
+
+def test_nan_inputs_are_invalid(synthetic):
+    atlas = Lookup.open(synthetic, group="vx")
+    label, margin = atlas.classify(np.array([0.0, np.nan, 0.0]), np.array([0.0, 0.0, 0.0]),
+                                   vx=np.array([20.0, 20.0, np.nan]))
+    assert label.tolist() == [Label.STABLE, Label.INVALID, Label.INVALID]
+    assert np.isnan(margin[1:]).all()
+    assert atlas.classify(0.0, float("nan"), vx=20.0).label is Label.INVALID
+
+
+def test_out_of_range_choices(synthetic):
+    atlas = Lookup.open(synthetic, group="vx")
+    with pytest.raises(OutOfRange, match=r"vx = 45 is outside \[10, 40\]"):
+        atlas.classify(0.0, 0.0, vx=np.array([20.0, 45.0]))
+    with pytest.raises(OutOfRange, match="beta_r = 0.6"):
+        atlas.classify(0.6, 0.0, vx=20.0)
+    with pytest.raises(OutOfRange, match="delta = 0.01 must equal 0"):
+        atlas.classify(0.0, 0.0, vx=20.0, delta=0.01)
+    label, margin = atlas.classify(np.array([0.0, 0.6]), 0.0, vx=np.array([20.0, 5.0]),
+                                   out_of_range="nan")
+    assert label.tolist() == [Label.STABLE, Label.INVALID] and np.isnan(margin[1])
+    clipped = atlas.classify(-0.7, 0.2, vx=5.0, out_of_range="clip")
+    assert clipped == atlas.classify(-0.5, 0.2, vx=10.0)
+    # r is never clamped: beyond the window the margin keeps falling.
+    assert atlas.classify(0.0, 2.0, vx=20.0, out_of_range="clip").margin < \
+        atlas.classify(0.0, 1.5, vx=20.0).margin
+    # values within the tolerance of an axis end count as on it
+    assert atlas.classify(0.5 + 1e-9, 0.0, vx=40.0 + 1e-9).label is Label.NO_STABLE_REGION
+
+
+def test_sweep_choice(synthetic):
+    atlas = Lookup.open(synthetic)
+    assert atlas.groups == ("vx", "slip", "full")
+    lo, hi = surfaces(0.1, 0.0, 17.0, 0.0, 0.0, 0.0)
+    # only vx given: the "vx" sweep (others fixed at their values there)
+    assert atlas.classify(0.1, 0.0, vx=17.0).margin == pytest.approx(min(-lo, hi), abs=1e-12)
+    # a tied slip pair: the "slip" sweep; an untied pair only fits "full"
+    lo, hi = surfaces(0.1, 0.0, 25.0, 0.05, 0.05, 0.0)
+    assert atlas.classify(0.1, 0.0, slip_f=0.05, slip_r=0.05).margin == pytest.approx(
+        min(-lo, hi), abs=1e-12)
+    with pytest.raises(OutOfRange, match="slip_r = 0.02 must equal slip_f"):
+        atlas.classify(0.1, 0.0, slip_f=0.05, slip_r=0.02)
+    with pytest.raises(ValueError, match="no sweep of this atlas takes"):
+        atlas.classify(0.1, 0.0)
+    full = dict(delta=0.01, vx=20.0, slip_f=0.05, slip_r=0.02, load_shift=0.0)
+    lo, hi = surfaces(0.1, **full)
+    assert atlas.classify(0.1, 0.0, **full).margin == pytest.approx(min(-lo, hi), abs=1e-12)
+    with pytest.raises(ValueError, match="delta is required"):
+        atlas.classify(0.1, 0.0, group="full", vx=20.0)
+
+
+def test_incomplete_and_foreign_files_are_refused(tmp_path):
+    foreign = tmp_path / "foreign.h5"
+    import h5py
+
+    h5py.File(foreign, "w").close()
+    with pytest.raises(store.AtlasError, match="not a pendjax atlas"):
+        Lookup.open(foreign)
+    with pytest.raises(store.AtlasError, match="no such file"):
+        Lookup.open(tmp_path / "missing.h5")
+
+
+CHECK_NO_JAX = "import sys, {module}; assert 'jax' not in sys.modules, 'jax was imported'"
+
+
+def _python(code: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_import_pendjax_lookup_without_jax():
+    # the package re-exports lazily, so the numpy path (lookup, store, _interp) never imports JAX
+    done = _python(CHECK_NO_JAX.format(module="pendjax.lookup"))
+    assert done.returncode == 0, done.stderr
