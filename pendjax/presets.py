@@ -2,11 +2,15 @@
 
 The paper's Table I (friction) and Table II (Ford Explorer) values were not recovered; the numbers
 below are the documented substitutes of `../shared/spec/paper_equations.md` §4 ("substitute" marks
-each). `ford_explorer_paper()` (the preset calibrated to the paper's reported δ_c ≈ 3.3°) lives in
-`pendjax.calibrate` once that study has run.
+each). `ford_explorer_paper()` is the Explorer calibrated to the paper's reported δ_c ≈ 3.3° and
+`explorer_tire_fitted()` the hybrid tire fitted to the Magic Formula substitute (Fig. 3); their
+numbers come from `scripts/calibrate_*.py` and are stored with provenance in `presets_data/`.
 """
 
 from __future__ import annotations
+
+import json
+import pathlib
 
 from .dynamics import RearSlipModel
 from .params import G, Vehicle
@@ -57,3 +61,35 @@ def ford_explorer(tire: str = "hybrid") -> RearSlipModel:
     """The Ford Explorer substitute with the same substitute tire on both axles (see above)."""
     t = explorer_tire(tire)
     return RearSlipModel(vehicle=ford_explorer_vehicle(), front=t, rear=t)
+
+
+# -- calibrated presets: numbers from pendjax.calibrate, stored with provenance in presets_data/ ----
+
+
+def _preset_record(name: str) -> dict:
+    return json.loads((pathlib.Path(__file__).with_name("presets_data") / name).read_text())
+
+
+def explorer_tire_fitted() -> HybridLuGre:
+    """`HybridLuGre` fitted to `explorer_tire("magic")` (the paper's Fig. 3 comparison).
+
+    Fitted by `scripts/calibrate_lugre.py` (optax L-BFGS in log-parameters: σ0x, σ0y, μ_s, μ_c,
+    v_s) to F_x(s) at α = 0 and F_y(α) at s = 0, v = 25 m/s, F_n ∈ {0.5, 1, 1.5}·4905 N; the
+    numbers, the fit error and the provenance are in presets_data/hybrid_fit_magic.json.
+    """
+    return HybridLuGre(**_preset_record("hybrid_fit_magic.json")["tire"])
+
+
+def ford_explorer_paper() -> RearSlipModel:
+    """The Explorer calibrated to the paper's reported bifurcation: δ_c ≈ 3.3° at v_x = 25 m/s.
+
+    At δ = 0, v_x = 25 m/s, zero slip and ΔF = 0 it has one stable node and two saddles, and its
+    primary equilibrium meets a saddle (saddle-node) at δ_c = 3.3°. Calibrated by
+    `scripts/calibrate_paper_preset.py` (`pendjax.calibrate.calibrate_paper_preset`: least relative
+    change of l_f/l and of the rear tire's friction from the substitute `ford_explorer("hybrid")`,
+    wheelbase and I_z = m l_f l_r kept); numbers and provenance in
+    presets_data/ford_explorer_paper.json.
+    """
+    rec = _preset_record("ford_explorer_paper.json")
+    return RearSlipModel(vehicle=Vehicle(**rec["vehicle"]), front=HybridLuGre(**rec["front"]),
+                         rear=HybridLuGre(**rec["rear"]))
