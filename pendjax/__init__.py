@@ -1,27 +1,46 @@
-"""pendjax: stable regions of a car's yaw/lateral motion, in JAX."""
+"""pendjax: stable regions of a car's yaw/lateral motion, in JAX.
 
-from . import presets, tires
-from .critical import CriticalSteering as CriticalSteering
-from .critical import critical_steering as critical_steering
-from .critical import critical_steering_info as critical_steering_info
-from .critical import primary_equilibrium as primary_equilibrium
-from .dynamics import RearSlipModel as RearSlipModel
-from .equilibria import SADDLE as SADDLE
-from .equilibria import STABLE as STABLE
-from .equilibria import UNSTABLE as UNSTABLE
-from .equilibria import Equilibria as Equilibria
-from .equilibria import equilibria as equilibria
-from .params import Condition as Condition
-from .params import Vehicle as Vehicle
+The public API is re-exported here lazily (PEP 562): each name is imported from its module on first
+use, so `import pendjax.lookup` (the numpy-only atlas lookup) does not import JAX. No exported
+name is also a submodule's name (an imported submodule would shadow it): `pj.equilibria` is the
+function of `pendjax.equilibrium`; `pendjax.sensitivity` is the module of `sensitivity.sensitivity`.
+"""
+
+import importlib
 
 __version__ = "0.1.0"
-from . import region as region
-from .region import DIVERGED as DIVERGED
-from .region import NO_STABLE_REGION as NO_STABLE_REGION
-from .region import STABLE_STATE as STABLE_STATE
-from .region import UNDECIDED as UNDECIDED
-from .region import UNSTABLE_REGION_EXISTS as UNSTABLE_REGION_EXISTS
-from .region import Region as Region
-from .region import StateGrid as StateGrid
-from .region import classify_states as classify_states
-from .region import stable_region as stable_region
+
+_EXPORTS = {
+    # parameters and models
+    "Vehicle": "params", "Condition": "params", "RearSlipModel": "dynamics",
+    # equilibria and the fold of the primary branch
+    "Equilibria": "equilibrium", "equilibria": "equilibrium",
+    "STABLE": "equilibrium", "SADDLE": "equilibrium", "UNSTABLE": "equilibrium",
+    "CriticalSteering": "critical", "critical_steering": "critical",
+    "critical_steering_info": "critical", "primary_equilibrium": "critical",
+    # stable regions
+    "StateGrid": "region", "Region": "region", "stable_region": "region", "classify_states": "region",
+    "DIVERGED": "region", "UNDECIDED": "region", "STABLE_STATE": "region",
+    "UNSTABLE_REGION_EXISTS": "region", "NO_STABLE_REGION": "region",
+    # atlases and sensitivities
+    "Atlas": "atlas.query", "Sensitivity": "sensitivity",
+}
+_SUBMODULES = ("agility", "atlas", "calibrate", "critical", "dynamics", "equilibrium", "lookup",
+               "manoeuvre", "params", "plot", "presets", "region", "sensitivity", "tires")
+
+__all__ = sorted(set(_EXPORTS) | set(_SUBMODULES))
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module 'pendjax' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

@@ -10,7 +10,7 @@ it at each a_x,max, and writes to OUT (default out/pendulum/):
   signals), fig11_comparison.png (β_r and r along the track with labels),
   fig12_13_stability.png ((β_r, r, t) paths with labels), fig14_agility.png (J(s), A(s), J vs A).
 
-Usage: python scripts/pendulum_turn.py [OUT] [--ax-max 1.5 3] [--labeler auto|fallback]
+Usage: python scripts/pendulum_turn.py [OUT] [--ax-max 1.5 3] [--labeler region|integrate]
 """
 
 from __future__ import annotations
@@ -43,13 +43,11 @@ WHEELS = ("fl", "fr", "rl", "rr")
 
 
 def pick_labeler(kind: str, model):
-    """(labeler, description): the region engine if asked for and importable, else the fallback."""
+    """(labeler, description) for the frozen (β_r, r) model of `model`'s vehicle and tires."""
     rear_slip = pj.RearSlipModel(model.vehicle, model.front, model.rear)
-    if kind == "auto":
-        labeler, name = region_labeler(rear_slip)
-        if name != "equilibria fallback":
-            return labeler, name
-    return equilibrium_labeler(rear_slip), "equilibria fallback (manoeuvre.equilibrium_labeler)"
+    if kind == "region":
+        return region_labeler(rear_slip), "pendjax.region.classify_states"
+    return equilibrium_labeler(rear_slip), "forward integration (manoeuvre.equilibrium_labeler)"
 
 
 def labelled_scatter(ax, x, y, labels, **kw):
@@ -228,8 +226,9 @@ def main(argv=None):
     parser.add_argument("out", nargs="?", default="out/pendulum", help="output folder")
     parser.add_argument("--ax-max", type=float, nargs="+", default=[1.5, 3.0],
                         help="typical driver's a_x,max values, m/s²")
-    parser.add_argument("--labeler", choices=("auto", "fallback"), default="auto",
-                        help="auto: pendjax.region.classify_states if importable")
+    parser.add_argument("--labeler", choices=("region", "integrate"), default="region",
+                        help="region: pendjax.region.classify_states (default); integrate: the "
+                        "independent forward-integration cross-check")
     parser.add_argument("--label-every", type=int, default=5,
                         help="label every n-th 10 ms output sample")
     args = parser.parse_args(argv)
@@ -239,14 +238,7 @@ def main(argv=None):
     model = explorer_twotrack()
     labeler, labeler_name = pick_labeler(args.labeler, model)
     print(f"tire: {type(model.front).__name__}; labels: {labeler_name}")
-    try:
-        runs = compare(model, tuple(args.ax_max), labeler=labeler, label_every=args.label_every)
-    except Exception as err:  # the region engine is optional; fall back rather than stop
-        if args.labeler == "fallback" or labeler_name.startswith("equilibria"):
-            raise
-        print(f"region labeller failed ({type(err).__name__}: {err}); using the fallback")
-        labeler, labeler_name = pick_labeler("fallback", model)
-        runs = compare(model, tuple(args.ax_max), labeler=labeler, label_every=args.label_every)
+    runs = compare(model, tuple(args.ax_max), labeler=labeler, label_every=args.label_every)
     write_table(runs, out, labeler_name)
     plot_track(runs, out)
     plot_racing_signals(runs[0], out)

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..agility import Agility, agility
 from ..dynamics import RearSlipModel
-from ..equilibria import STABLE, equilibria
+from ..equilibrium import STABLE, equilibria
 from ..params import G, Condition, Vehicle
 from ..presets import ford_explorer_vehicle
 from ..tires import HybridLuGre
@@ -150,7 +150,10 @@ def instant_conditions(sig: Signals, vehicle: Vehicle, every: int = 1):
 
 def equilibrium_labeler(model: RearSlipModel, horizon: float = 15.0, dt: float = 0.01,
                         tol: float = 0.02, escape=(1.2, 3.0)):
-    """A fallback `labeler(x, cond)` built on `pendjax.equilibria` and forward integration.
+    """An independent `labeler(x, cond)`: `pendjax.equilibria` and plain forward integration.
+
+    A cross-check of the region engine's `classify_states` (no work queue, no certificate: a fixed
+    horizon and a distance tolerance); cheaper to compile, so the tests use it.
 
     NO_STABLE_REGION (2) if the condition has no valid STABLE equilibrium; otherwise the frozen
     (β_r, r) model `model.rhs` is integrated from x for `horizon` s (RK4, step `dt`, vmapped):
@@ -197,15 +200,10 @@ def equilibrium_labeler(model: RearSlipModel, horizon: float = 15.0, dt: float =
 
 
 def region_labeler(model: RearSlipModel):
-    """`pendjax.region.classify_states` bound to `model` if importable, else `equilibrium_labeler`.
+    """`pendjax.region.classify_states` bound to `model`: the default `labeler(x, cond)`."""
+    from ..region import classify_states
 
-    Returns (labeler, name) with name "region.classify_states" or "equilibria fallback".
-    """
-    try:
-        from ..region import classify_states
-    except ImportError:
-        return equilibrium_labeler(model), "equilibria fallback"
-    return (lambda x, cond: classify_states(model, x, cond)), "region.classify_states"
+    return lambda x, cond: classify_states(model, x, cond)
 
 
 # -- the comparison ------------------------------------------------------------------------------
@@ -292,7 +290,7 @@ def compare(model: TwoTrack | None = None, ax_maxes=(1.5, 3.0), *, labeler=None,
     """
     model = explorer_twotrack() if model is None else model
     if labeler is None:
-        labeler, _ = region_labeler(RearSlipModel(model.vehicle, model.front, model.rear))
+        labeler = region_labeler(RearSlipModel(model.vehicle, model.front, model.rear))
     labeler = None if labeler is False else labeler
     t, sig = run_racing(model, path, t_racing, dt, substeps)
     track = Track.from_xy(np.asarray(sig.X), np.asarray(sig.Y))

@@ -1,0 +1,82 @@
+"""The README's main job: the default vehicle's key facts, the default atlas, its table and plots.
+
+1. Ford Explorer substitute (`pendjax.presets`): δ = 0 equilibria and critical steering angles at
+   25 m/s for every built-in tire, and a phase portrait (the paper's Fig. 4a).
+2. Builds `atlas/paper.toml` into `atlas/paper.h5` (resuming an interrupted build, reusing a
+   complete one), prints `pendjax atlas info`, and writes the Fig. 6 surfaces of its four one-axis
+   sweeps as PNG.
+Usage: python scripts/main_job.py [--out out] [--spec atlas/paper.toml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import pendjax as pj  # noqa: E402
+from pendjax.cli import main as cli  # noqa: E402
+
+KIND_NAMES = {pj.STABLE: "stable", pj.SADDLE: "saddle", pj.UNSTABLE: "unstable"}
+EVENT_NAMES = {pj.critical.SADDLE_NODE: "saddle-node", pj.critical.NO_FOLD: "no fold up to delta_max",
+               pj.critical.OTHER_EVENT: "other bifurcation first", pj.critical.FAILED: "continuation failed"}
+
+
+def vehicle_facts(out: pathlib.Path) -> None:
+    print("== Ford Explorer substitute (pendjax.presets.ford_explorer), v_x = 25 m/s ==")
+    nominal = pj.Condition(vx=25.0)
+    braking = pj.Condition(vx=25.0, load_shift=-0.05)
+    for kind in pj.presets.TIRE_KINDS:
+        model = pj.presets.ford_explorer(kind)
+        eq = pj.equilibria(model, nominal)
+        valid = np.asarray(eq.valid)
+        pts = [f"({np.degrees(p[0]):+.2f} deg, {p[1]:+.3f} rad/s) {KIND_NAMES[int(k)]}"
+               for p, k in zip(np.asarray(eq.points)[valid], np.asarray(eq.kind)[valid])]
+        print(f"{kind:>7} tire, delta = 0 equilibria: " + "; ".join(pts))
+        for name, cond in (("dF = 0", nominal), ("dF = -0.05", braking)):
+            info = pj.critical_steering_info(model, cond)
+            dc = float(info.delta_c)
+            shown = f"{np.degrees(dc):.3f} deg" if np.isfinite(dc) else "NaN"
+            print(f"{'':>7}   critical steering angle, {name}: {shown} ({EVENT_NAMES[int(info.event)]})")
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    pj.plot.phase_portrait(pj.presets.ford_explorer("hybrid"), nominal, ax=ax, degrees=True)
+    ax.set_title("Phase portrait, Explorer substitute, δ = 0, v_x = 25 m/s")
+    path = out / "phase_portrait_delta0.png"
+    fig.savefig(path, dpi=130, bbox_inches="tight")
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
+def atlas_job(spec: pathlib.Path, out: pathlib.Path) -> None:
+    h5 = spec.with_suffix(".h5")
+    print(f"\n== atlas: {spec} -> {h5} ==")
+    t0 = time.perf_counter()
+    cli(["atlas", "build", str(spec), "-o", str(h5), "--resume"])
+    print(f"build: {time.perf_counter() - t0:.1f} s")
+    cli(["atlas", "info", str(h5)])
+    for sweep in ("delta", "vx", "slip", "load_shift"):
+        cli(["atlas", "plot", str(h5), "--sweep", sweep, "-o", str(out / f"fig6_{sweep}.png")])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out"), help="folder for the plots")
+    ap.add_argument("--spec", type=pathlib.Path, default=pathlib.Path("atlas/paper.toml"))
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    vehicle_facts(args.out)
+    atlas_job(args.spec, args.out)
+
+
+if __name__ == "__main__":
+    main()
