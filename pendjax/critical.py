@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from ._batch import cast_floats, flatten_conditions, unflatten_leading
-from .equilibria import DEFAULT_WINDOW, implicit_root, newton, solve_small, tolerance
+from .equilibrium import DEFAULT_WINDOW, implicit_root, newton, solve_small, tolerance
 from .params import Condition
 
 SADDLE_NODE, NO_FOLD, OTHER_EVENT, FAILED = 0, 1, 2, 3
@@ -69,8 +69,13 @@ def _follow(model, cond, side, target, window, max_steps, h_max):
     F = lambda z: model.rhs(z[:2], _with_delta(cond, z[2]))
     (b0, b1), (r0, r1) = window
 
-    def tangent(z, t_prev):
-        A = jax.jacfwd(F)(z)
+    def linearise(z):
+        """(F(z), ∂F/∂z) in one forward-mode pass, F: (β_r, r, δ) → (β̇_r, ṙ)."""
+        A, Fz = jax.jacfwd(lambda y: (F(y), F(y)), has_aux=True)(z)
+        return Fz, A
+
+    def tangent(A, t_prev):
+        """Unit null vector of the 2×3 Jacobian, oriented along t_prev."""
         t = jnp.cross(A[0], A[1])
         t = t / jnp.linalg.norm(t)
         return jnp.where(jnp.dot(t, t_prev) < 0, -t, t)
@@ -78,9 +83,10 @@ def _follow(model, cond, side, target, window, max_steps, h_max):
     x0 = newton(lambda x: F(jnp.concatenate([x, jnp.zeros(1, dtype)])), jnp.zeros(2, dtype), 30,
                 jnp.array([0.05, 0.15], dtype))
     z0 = jnp.concatenate([x0, jnp.zeros(1, dtype)])
-    tr0, det0 = _trace_det(jax.jacfwd(F)(z0)[:, :2])
-    start_ok = (jnp.max(jnp.abs(F(z0))) < tol) & (tr0 < 0) & (det0 > 0)
-    t0 = tangent(z0, jnp.array([0.0, 0.0, side], dtype))
+    F0, A0 = linearise(z0)
+    tr0, det0 = _trace_det(A0[:, :2])
+    start_ok = (jnp.max(jnp.abs(F0)) < tol) & (tr0 < 0) & (det0 > 0)
+    t0 = tangent(A0, jnp.array([0.0, 0.0, side], dtype))
     status0 = jnp.where(start_ok, _RUNNING, OTHER_EVENT)
     h_min, h_fold = 1e-9, 1e-7
 
@@ -92,14 +98,17 @@ def _follow(model, cond, side, target, window, max_steps, h_max):
         zp = z + h * t
 
         def corr(_, w):
-            G = lambda w: jnp.concatenate([F(w), jnp.dot(t, w - zp)[None]])
-            return w - solve_small(jax.jacfwd(G)(w), G(w))
+            # Newton on (F(w) = 0, t·(w − zp) = 0): the corrector stays on the normal hyperplane
+            Fw, A = linearise(w)
+            G = jnp.concatenate([Fw, jnp.dot(t, w - zp)[None]])
+            return w - solve_small(jnp.concatenate([A, t[None]]), G)
 
         w = jax.lax.fori_loop(0, 8, corr, zp)
-        ok = (jnp.all(jnp.isfinite(w)) & (jnp.max(jnp.abs(F(w))) < tol)
+        Fw, A = linearise(w)
+        ok = (jnp.all(jnp.isfinite(w)) & (jnp.max(jnp.abs(Fw)) < tol)
               & (jnp.linalg.norm(w - zp) < 0.5 * h))
-        tn = tangent(w, t)
-        tr, det = _trace_det(jax.jacfwd(F)(w)[:, :2])
+        tn = tangent(A, t)
+        tr, det = _trace_det(A[:, :2])
         folded = tn[2] * side < 0
         lost = ~folded & ((tr >= 0) | (det <= 0))
         reached = (w[2] - target) * side >= 0
@@ -177,7 +186,7 @@ def _primary_single(model, cond, window, max_steps, h_max):
     return jnp.where(exists, x, jnp.array(jnp.nan, dtype)), exists
 
 
-@functools.partial(jax.jit, static_argnames=("side", "window", "max_steps", "h_max"))
+@functools.partial(jax.jit, static_argnames=("window", "max_steps", "h_max"))
 def _critical_batched(model, flat, delta_max, side, window, max_steps, h_max):
     return jax.vmap(lambda c: _critical_single(model, c, side, delta_max, window, max_steps, h_max))(flat)
 
@@ -212,7 +221,8 @@ def critical_steering_info(model, cond: Condition, *, side: int = 1, delta_max: 
         raise ValueError(f"delta_max must be > 0 rad, got {delta_max!r}")
     shape, flat, model = _prepare(model, cond, dtype)
     window = tuple(tuple(float(v) for v in w) for w in window)
-    out = _critical_batched(model, flat, jnp.asarray(delta_max, flat.vx.dtype), float(side), window,
+    dtype = flat.vx.dtype
+    out = _critical_batched(model, flat, jnp.asarray(delta_max, dtype), jnp.asarray(side, dtype), window,
                             int(max_steps), float(h_max))
     return unflatten_leading(out, shape)
 
