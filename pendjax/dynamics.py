@@ -133,14 +133,13 @@ class RearSlipModel(eqx.Module):
         rdot = (v.lf * Fyf - v.lr * Fyr) / v.Iz
         return jnp.stack([bdot, rdot], axis=-1)
 
-
-def small_angle_beta_rhs(model: RearSlipModel, x, cond: Condition):
-    """Paper (5), the classic small-angle (β, r) model: x = (β, r) → (β̇, ṙ)."""
-    v = model.vehicle
-    beta, r = x[..., 0], x[..., 1]
-    alpha_f = cond.delta - beta - v.lf * r / cond.vx
-    alpha_r = -beta + v.lr * r / cond.vx
-    Fzf, Fzr = axle_loads(v, cond.load_shift)
-    _, Fyf = axle_forces(model.front, alpha_f, cond.slip_f, Fzf, cond.vx)
-    _, Fyr = axle_forces(model.rear, alpha_r, cond.slip_r, Fzr, cond.vx)
-    return jnp.stack([(Fyf + Fyr) / (v.m * cond.vx) - r, (v.lf * Fyf - v.lr * Fyr) / v.Iz], axis=-1)
+    def small_angle_beta_rhs(self, x, cond: Condition):
+        """Paper (5), the classic small-angle (β, r) model: x = (β, r) → (β̇, ṙ)."""
+        v = self.vehicle
+        beta, r = x[..., 0], x[..., 1]
+        alpha_f = cond.delta - beta - v.lf * r / cond.vx
+        alpha_r = -beta + v.lr * r / cond.vx
+        Fzf, Fzr = axle_loads(v, cond.load_shift)
+        _, Fyf = axle_forces(self.front, alpha_f, cond.slip_f, Fzf, cond.vx)
+        _, Fyr = axle_forces(self.rear, alpha_r, cond.slip_r, Fzr, cond.vx)
+        return jnp.stack([(Fyf + Fyr) / (v.m * cond.vx) - r, (v.lf * Fyf - v.lr * Fyr) / v.Iz], axis=-1)

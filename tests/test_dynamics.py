@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import pendjax as pj
-from pendjax.dynamics import small_angle_beta_rhs
 from helpers import model_a
 
 G = 9.81
@@ -110,7 +109,7 @@ def test_small_angle_forms_converge_to_the_full_model_as_angles_vanish(form):
         else:  # compare in β coordinates: β = β_r + l_r r/v_x to first order
             beta = jnp.arctan(jnp.tan(x[0]) + v.lr * x[1] / cond.vx)
             xb = jnp.array([beta, x[1]])
-            approx_b = small_angle_beta_rhs(model, xb, cond)
+            approx_b = model.small_angle_beta_rhs(xb, cond)
             approx = jnp.array([approx_b[0] - v.lr * approx_b[1] / cond.vx, approx_b[1]])
         errors.append(float(jnp.max(jnp.abs(full - approx)) / jnp.max(jnp.abs(full))))
     # relative error falls at least linearly with the angle scale (it is O(scale²))

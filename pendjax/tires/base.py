@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
+import jax.numpy as jnp
+
 from ..fastmath import EXACT, MathOps
 
 
@@ -34,3 +36,9 @@ def axle_forces(tire, alpha, slip, Fz_axle, vx, math: MathOps = EXACT):
     """Forces of one axle: two identical tires at half the axle load (spec/model.md §3)."""
     Fx, Fy = tire_forces(tire, alpha, slip, 0.5 * Fz_axle, vx, math)
     return 2.0 * Fx, 2.0 * Fy
+
+
+def safe_norm(sq, math: MathOps = EXACT):
+    """sqrt(sq) for sq ≥ 0, with value and gradient 0 at sq = 0 (double-where)."""
+    pos = sq > 0
+    return jnp.where(pos, math.sqrt(jnp.where(pos, sq, 1.0)), 0.0)

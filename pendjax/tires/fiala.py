@@ -8,12 +8,7 @@ import jax.numpy as jnp
 
 from .._validate import check
 from ..fastmath import EXACT
-
-
-def _safe_norm(sq, math=EXACT):
-    """sqrt(sq) for sq ≥ 0, with value and gradient 0 at sq = 0 (double-where)."""
-    pos = sq > 0
-    return jnp.where(pos, math.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+from .base import safe_norm
 
 
 class Fiala(eqx.Module):
@@ -72,7 +67,7 @@ class Fiala(eqx.Module):
         # stiffness per newton of load times w: t/F_z
         tx = C_s / self.Fz0 * slip
         ty = self.C_alpha / self.Fz0 * (1.0 - jnp.where(slip > 0, slip, 0.0)) * math.tan(alpha)
-        t = _safe_norm(tx * tx + ty * ty, math)
+        t = safe_norm(tx * tx + ty * ty, math)
         sliding = t >= 3.0 * self.mu * rho
         rho_a = jnp.where(sliding, 1.0, rho)
         lam = t / (3.0 * self.mu * rho_a)

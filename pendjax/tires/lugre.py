@@ -18,7 +18,7 @@ import numpy as np
 
 from .._validate import check
 from ..fastmath import EXACT
-from .fiala import _safe_norm
+from .base import safe_norm
 
 NOMINAL_LOAD = 2000.0 * 9.81 / 4.0
 """N, the default F_n0: a quarter of the 2000 kg substitute Explorer's weight (4905 N)."""
@@ -186,12 +186,12 @@ class HybridLuGre(eqx.Module):
         rho = 1.0 + jnp.where(slip < 0, slip, 0.0)
         q = 1.0 - s_pos
         w = (slip, q * math.tan(alpha))
-        w_norm = _safe_norm(w[0] * w[0] + w[1] * w[1], math)
+        w_norm = safe_norm(w[0] * w[0] + w[1] * w[1], math)
         finite = q > 0
         speed = vx * w_norm / jnp.where(finite, q, 1.0)  # ‖v_r‖ = u ‖w‖ / q
         g = jnp.where(finite, self.g(jnp.where(finite, speed, 0.0), math), self.mu_c)
         sx, sy = self.sigma0x * w[0], self.sigma0y * w[1]
-        stiff = self.L * self.Fn0 * _safe_norm(sx * sx + sy * sy, math)  # θ_s·4 μ_s F_n ρ
+        stiff = self.L * self.Fn0 * safe_norm(sx * sx + sy * sy, math)  # θ_s·4 μ_s F_n ρ
         limit = 4.0 * self.mu_s * Fz * rho
         adhesion = stiff < limit
         rho_a = jnp.where(adhesion, rho, 1.0)
