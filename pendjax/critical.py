@@ -97,14 +97,16 @@ def _follow(model, cond, side, target, window, max_steps, h_max):
         z, t, h, z_prev, status, step = s
         zp = z + h * t
 
-        def corr(_, w):
-            # Newton on (F(w) = 0, t·(w − zp) = 0): the corrector stays on the normal hyperplane
+        def corr(_, carry):
+            # Newton on (F(w) = 0, t·(w − zp) = 0): the corrector stays on the normal hyperplane.
+            # It carries the linearisation of the iterate it stepped from, so the loop holds the
+            # model's derivative code once; the checks below use that next-to-last iterate.
+            w, _, _ = carry
             Fw, A = linearise(w)
             G = jnp.concatenate([Fw, jnp.dot(t, w - zp)[None]])
-            return w - solve_small(jnp.concatenate([A, t[None]]), G)
+            return w - solve_small(jnp.concatenate([A, t[None]]), G), Fw, A
 
-        w = jax.lax.fori_loop(0, 8, corr, zp)
-        Fw, A = linearise(w)
+        w, Fw, A = jax.lax.fori_loop(0, 9, corr, (zp, jnp.zeros(2, dtype), jnp.zeros((2, 3), dtype)))
         ok = (jnp.all(jnp.isfinite(w)) & (jnp.max(jnp.abs(Fw)) < tol)
               & (jnp.linalg.norm(w - zp) < 0.5 * h))
         tn = tangent(A, t)
@@ -148,19 +150,24 @@ def _critical_single(model, cond, side, delta_max, window, max_steps, h_max):
     H = _fold_system(model, cond)
     Hsg = _fold_system(sg_model, sg_cond)
 
-    def refine(_, w):
-        return w - solve_small(jax.jacfwd(Hsg)(w), Hsg(w))
+    def refine(_, carry):
+        # Newton on H = 0, carrying the Jacobian of the iterate it stepped from: the fold system's
+        # second derivatives are traced once, and that Jacobian (one converged step behind) also
+        # serves the trace check and the implicit-function gradient
+        w, _, _ = carry
+        Hw, J = Hsg(w), jax.jacfwd(Hsg)(w)
+        return w - solve_small(J, Hw), Hw, J
 
-    w = jax.lax.fori_loop(0, 12, refine, 0.5 * (z_prev + z))
-    w = jnp.where(status == SADDLE_NODE, w, z)
+    start = (0.5 * (z_prev + z), jnp.zeros(3, dtype), jnp.zeros((3, 3), dtype))
+    w, Hw, J = jax.lax.fori_loop(0, 13, refine, start)
     # the fold must be a stable node meeting a saddle: its other eigenvalue (the trace) negative
-    c = _with_delta(sg_cond, w[2])
-    tr, _ = _trace_det(jax.jacfwd(lambda x: sg_model.rhs(x, c))(w[:2]))
-    converged = (jnp.max(jnp.abs(Hsg(w)[:2])) < tolerance(dtype)) & jnp.all(jnp.isfinite(w))
+    tr, _ = _trace_det(J[:2, :2])
+    converged = (jnp.max(jnp.abs(Hw[:2])) < tolerance(dtype)) & jnp.all(jnp.isfinite(w))
     is_sn = status == SADDLE_NODE
     status = jnp.where(is_sn & ~converged, FAILED, jnp.where(is_sn & (tr >= 0), OTHER_EVENT, status))
     good = status == SADDLE_NODE
-    w = implicit_root(H, jnp.where(good, w, jnp.ones_like(w)))
+    w = implicit_root(H, jnp.where(good, w, jnp.ones_like(w)),
+                      jacobian=jnp.where(good, J, jnp.eye(3, dtype=dtype)))
     nan = jnp.array(jnp.nan, dtype)
     return CriticalSteering(delta_c=jnp.where(good, w[2], nan), point=jnp.where(good, w[:2], nan),
                             event=status.astype(jnp.int8), delta_end=z[2])

@@ -96,15 +96,16 @@ def newton(fun, x0, iters: int, max_step):
     return jax.lax.fori_loop(0, iters, step, x0)
 
 
-def implicit_root(fun, x_root):
+def implicit_root(fun, x_root, jacobian=None):
     """Return x_root with exact first-order gradients of a root of `fun` (implicit function theorem).
 
-    One Newton step from the stop-gradient root: x = x₀ − J(x₀)⁻¹ f(x₀; θ) with J held constant,
-    so dx/dθ = −J⁻¹ ∂f/∂θ, and the value is unchanged up to the solver tolerance.
+    One Newton step from the stop-gradient root: x = x₀ − J⁻¹ f(x₀; θ) with J held constant,
+    so dx/dθ = −J⁻¹ ∂f/∂θ, and the value is unchanged up to the solver tolerance. J is ∂f/∂x at
+    x₀, or `jacobian` if given (a solver's last Jacobian, at an iterate within its tolerance of x₀).
     """
     x0 = jax.lax.stop_gradient(x_root)
-    J = jax.lax.stop_gradient(jax.jacfwd(fun)(x0))
-    return x0 - solve_small(J, fun(x0))
+    J = jax.jacfwd(fun)(x0) if jacobian is None else jacobian
+    return x0 - solve_small(jax.lax.stop_gradient(J), fun(x0))
 
 
 def _bisect(g, a, b, iters):

@@ -83,6 +83,12 @@ class Condition(eqx.Module):
         return jnp.broadcast_shapes(*(jnp.shape(f) for f in jax.tree.leaves(self)))
 
     def broadcast(self, dtype=None) -> "Condition":
-        """All fields as arrays of the common shape (and `dtype`, if given)."""
+        """All fields as arrays of the common shape and `dtype` (None: the fields' promoted float
+        dtype, Python floats counting as weak).
+
+        The arrays are never weakly typed, so a condition built from Python floats and the same
+        condition built from float arrays share one compiled function.
+        """
         shape = self.shape
+        dtype = jnp.result_type(*jax.tree.leaves(self), float) if dtype is None else dtype
         return jax.tree.map(lambda f: jnp.broadcast_to(jnp.asarray(f, dtype=dtype), shape), self)

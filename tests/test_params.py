@@ -65,3 +65,17 @@ def test_condition_broadcasts_into_a_batch():
     cond = pj.Condition(delta=jnp.zeros((3, 1)), vx=jnp.linspace(10, 40, 4))
     assert cond.shape == (3, 4)
     assert cond.broadcast().slip_f.shape == (3, 4)
+
+
+def test_broadcast_conditions_are_never_weakly_typed():
+    """Python floats and float arrays give the same array types, hence one compiled function."""
+    import jax.numpy as jnp
+
+    from_floats = pj.Condition(vx=25.0).broadcast()
+    from_arrays = pj.Condition(delta=jnp.float64(0.0), vx=jnp.float64(25.0), slip_f=jnp.float64(0.0),
+                               slip_r=jnp.float64(0.0), load_shift=jnp.float64(0.0)).broadcast()
+    for a, b in zip(jax.tree.leaves(from_floats), jax.tree.leaves(from_arrays)):
+        assert a.dtype == b.dtype == jnp.float64 and not a.weak_type and not b.weak_type
+    # a float32 field sets the dtype of Python-float fields beside it (they are weak)
+    mixed = pj.Condition(vx=jnp.float32(25.0)).broadcast()
+    assert {leaf.dtype for leaf in jax.tree.leaves(mixed)} == {jnp.dtype(jnp.float32)}
