@@ -18,44 +18,20 @@ import pathlib
 import time
 
 import jax
+import matplotlib
 
 jax.config.update("jax_enable_x64", True)
+matplotlib.use("Agg")
 
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
 
 from pendjax import calibrate, presets  # noqa: E402
+from pendjax.plot import tires as tire_plots  # noqa: E402
 from pendjax.tires import NOMINAL_LOAD  # noqa: E402
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "pendjax" / "presets_data" / "hybrid_fit_magic.json"
 LOAD_FACTORS = (0.5, 1.0, 1.5)
 VX = 25.0
-
-
-def plot(fit, data, reference, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    s = np.linspace(-1.0, 1.0, 401)
-    a = np.radians(np.linspace(-20.0, 20.0, 401))
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for i, Fn in enumerate(np.asarray(data.loads)):
-        color = f"C{i}"
-        for tire, style, who in ((reference, "--", "Magic Formula"), (fit.tire, "-", "hybrid (fitted)")):
-            Fx, _ = tire.forces(0.0 * s, s, Fn + 0.0 * s, VX)
-            _, Fy = tire.forces(a, 0.0 * a, Fn + 0.0 * a, VX)
-            label = f"{who}, F_n = {Fn:.0f} N"
-            axes[0].plot(s, np.asarray(Fx) / 1e3, style, color=color, label=label)
-            axes[1].plot(np.degrees(a), np.asarray(Fy) / 1e3, style, color=color, label=label)
-    axes[0].set(xlabel="slip ratio s", ylabel="F_x (kN)", title=f"F_x(s), α = 0, v = {VX:g} m/s")
-    axes[1].set(xlabel="slip angle α (deg)", ylabel="F_y (kN)", title=f"F_y(α), s = 0, v = {VX:g} m/s")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def main(argv=None):
@@ -88,7 +64,9 @@ def main(argv=None):
     print(f"overall RMS error {e.rms:.4f} F_n")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    plot(fit, data, reference, out / "fig3_hybrid_vs_magic.png")
+    fig = tire_plots.pure_slip({"Magic Formula": reference, "hybrid (fitted)": fit.tire}, data.loads, vx=VX)
+    fig.savefig(out / "fig3_hybrid_vs_magic.png", dpi=120)
+    plt.close(fig)
     print(f"plot: {out / 'fig3_hybrid_vs_magic.png'}")
     if not args.no_write:
         provenance = {

@@ -21,46 +21,27 @@ import pathlib
 import time
 
 import jax
+import matplotlib
 
 jax.config.update("jax_enable_x64", True)
+matplotlib.use("Agg")
 
+import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import pendjax as pj  # noqa: E402
 from pendjax import presets, sensitivity as S  # noqa: E402
 from pendjax.calibrate import PAPER_CONDITION  # noqa: E402
+from pendjax.plot.sensitivity import elasticity_bars  # noqa: E402
 
 
 def quantities(n):
     grid = pj.StateGrid(beta_r=(-0.5, 0.5, n), r=(-1.5, 1.5, n))
     return {
-        "area (rad^2/s)": S.region_area(grid),
-        "delta_c (rad)": S.critical_steering_angle(),
-        "saddle r (rad/s)": S.equilibrium_coordinate(1, kind=pj.SADDLE, which=0),
+        "area [rad^2/s]": S.region_area(grid),
+        "delta_c [rad]": S.critical_steering_angle(),
+        "saddle r [rad/s]": S.equilibrium_coordinate(1, kind=pj.SADDLE, which=0),
     }
-
-
-def plot(results, path, top):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(results), figsize=(4.6 * len(results), 5.2), squeeze=False)
-    for ax, ((model_name, qname), sens) in zip(axes[0], results.items()):
-        rows = [r for r in S.sensitivity_table(sens) if np.isfinite(r.elasticity) and r.elasticity != 0][:top]
-        rows = rows[::-1]
-        ax.barh([r.name for r in rows], [r.elasticity for r in rows],
-                color=["C2" if r.elasticity > 0 else "C3" for r in rows])
-        ax.axvline(0.0, color="k", lw=0.8)
-        ax.set_title(f"{model_name}\n{qname} = {float(sens.value):.4g}", fontsize=9)
-        ax.set_xlabel("elasticity  ∂log y / ∂log p  (% per %)")
-        ax.tick_params(axis="y", labelsize=8)
-        ax.grid(axis="x", alpha=0.3)
-    fig.suptitle("Sensitivities at δ = 0, v_x = 25 m/s, slip 0, ΔF = 0 (green: y grows with p)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def main(argv=None):
@@ -83,7 +64,7 @@ def main(argv=None):
             if not np.isfinite(float(sens.value)):
                 print(f"\n== {tag}: NaN (no saddle-node on the primary branch at this condition); skipped")
                 continue
-            results[(model_name, qname)] = sens
+            results[f"{model_name}\n{qname}"] = sens
             print(f"\n== {tag}   ({time.perf_counter() - t:.0f} s)")
             print(S.format_table(sens, top=args.top))
             slug = "".join(c if c.isalnum() else "_" for c in f"{model_name}_{qname.split()[0]}").strip("_")
@@ -91,7 +72,9 @@ def main(argv=None):
                 w = csv.writer(fh)
                 w.writerow(["parameter", "value", "gradient", "elasticity"])
                 w.writerows(S.sensitivity_table(sens))
-    plot(results, out / "sensitivity_elasticities.png", args.top)
+    fig = elasticity_bars(results, top=args.top)
+    fig.savefig(out / "sensitivity_elasticities.png", dpi=120)
+    plt.close(fig)
     print(f"\nplot: {out / 'sensitivity_elasticities.png'}; total {time.perf_counter() - t0:.0f} s")
 
 

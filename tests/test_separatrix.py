@@ -92,11 +92,15 @@ def test_phase_portrait_draws_field_equilibria_separatrices_and_region():
     import matplotlib
 
     matplotlib.use("Agg")
-    from pendjax.plot import phase_portrait
+    from pendjax.plot import EQUILIBRIUM_STYLES, phase_portrait
 
     ax = phase_portrait(model_a(), pj.Condition(), grid=GRID, fast=True, trajectories=4, t_end=1.0)
-    labels = {line.get_label() for line in ax.get_lines()}
-    assert {"stable", "saddle", "separatrix"} <= labels
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    stable, saddle = (EQUILIBRIUM_STYLES[k]["label"] for k in (pj.STABLE, pj.SADDLE))
+    assert {stable, saddle, "separatrix"} <= set(lines)
+    # the paper's Fig. 4 markers: stable equilibria solid circles, saddles empty squares
+    assert lines[stable].get_marker() == "o" and lines[stable].get_markerfacecolor() != "none"
+    assert lines[saddle].get_marker() == "s" and lines[saddle].get_markerfacecolor() == "none"
     assert ax.get_xlabel() == "β_r [rad]" and ax.get_ylabel() == "r [rad/s]"
     assert len(ax.collections) >= 2          # the shaded region and the streamplot
     ax = phase_portrait(model_a(), pj.Condition(), grid=GRID, fast=True, degrees=True,

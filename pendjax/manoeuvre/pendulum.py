@@ -177,15 +177,7 @@ def equilibrium_labeler(model: RearSlipModel, horizon: float = 15.0, dt: float =
 
         return jax.vmap(one)(x, cond)
 
-    def labeler(x, cond):
-        x = jnp.asarray(x)
-        n = x.shape[0]
-        size = max(64, 1 << (n - 1).bit_length())  # pad to a power of two: one compile per size
-        pad = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], size - n, axis=0)])
-        x, cond = pad(x), jax.tree.map(pad, cond.broadcast(x.dtype))
-        return _labels(x, cond)[:n]
-
-    def _labels(x, cond):
+    def labels(x, cond):
         eq = equilibria(model, cond)
         stable = eq.valid & (eq.kind == STABLE)
         z = settle(x, cond)
@@ -196,14 +188,29 @@ def equilibrium_labeler(model: RearSlipModel, horizon: float = 15.0, dt: float =
         lab = jnp.where(~has, 2, jnp.where(converged, 0, jnp.where(escaped, 1, UNDECIDED)))
         return lab.astype(jnp.int8)
 
-    return labeler
+    return _padded(labels, 64)
 
 
 def region_labeler(model: RearSlipModel):
     """`pendjax.region.classify_states` bound to `model`: the default `labeler(x, cond)`."""
     from ..region import classify_states
 
-    return lambda x, cond: classify_states(model, x, cond)
+    return _padded(lambda x, cond: classify_states(model, x, cond), 512)
+
+
+def _padded(labels, minimum: int):
+    """`labels(x, cond)` run on batches padded (repeating the last state) to a power of two ≥
+    `minimum`, so the label batches of every run and size share one or two compiled functions."""
+
+    def labeler(x, cond):
+        x = jnp.asarray(x)
+        n = x.shape[0]
+        size = max(minimum, 1 << (n - 1).bit_length())
+        pad = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], size - n, axis=0)])
+        x, cond = pad(x), jax.tree.map(pad, cond.broadcast(x.dtype))
+        return labels(x, cond)[:n]
+
+    return labeler
 
 
 # -- the comparison ------------------------------------------------------------------------------

@@ -1,21 +1,16 @@
-"""Plots (matplotlib): phase portraits of the (β_r, r) model with its stable region.
+"""Phase portraits of the (β_r, r) model with its stable region (the paper's Figs. 4a and 5).
 
-Conventions of the paper's Figs 4a and 5: β_r on the horizontal axis, r on the vertical one; stable
-equilibria as filled circles, saddles as crosses, unstable equilibria as open squares.
+β_r on the horizontal axis, r on the vertical one; equilibria in the markers of `styles`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .equilibrium import SADDLE, STABLE, UNSTABLE
-from .region.classify import rk4_step
-from .region.grid import StateGrid
-from .region.summary import stable_region
-
-_MARKERS = {STABLE: dict(marker="o", mfc="k", mec="k", ls="none", label="stable"),
-            SADDLE: dict(marker="x", mec="k", ls="none", ms=8, mew=2, label="saddle"),
-            UNSTABLE: dict(marker="s", mfc="none", mec="k", ls="none", label="unstable")}
+from ..region.classify import rk4_step
+from ..region.grid import StateGrid
+from ..region.summary import stable_region
+from .styles import plot_equilibria
 
 
 def _trajectories(model, cond, starts, t_end, dt):
@@ -87,11 +82,8 @@ def phase_portrait(model, cond, ax=None, *, grid: StateGrid | None = None, regio
                     label="separatrix" if k == 0 else None)
     eq = region.equilibria
     pts, kinds = np.asarray(eq.points), np.asarray(eq.kind)
-    for kind, style in _MARKERS.items():
-        sel = (kinds == kind) & np.all(np.isfinite(pts), -1)
-        sel &= (pts[:, 0] >= b0) & (pts[:, 0] <= b1) & (pts[:, 1] >= r0) & (pts[:, 1] <= r1)
-        if np.any(sel):
-            ax.plot(pts[sel, 0] * scale, pts[sel, 1], **style)
+    sel = (pts[:, 0] >= b0) & (pts[:, 0] <= b1) & (pts[:, 1] >= r0) & (pts[:, 1] <= r1)
+    plot_equilibria(ax, pts[sel, 0] * scale, pts[sel, 1], kinds[sel])
     ax.set_xlim(b0 * scale, b1 * scale)
     ax.set_ylim(r0, r1)
     ax.set_xlabel("β_r [deg]" if degrees else "β_r [rad]")

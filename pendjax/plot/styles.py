@@ -1,0 +1,53 @@
+"""The paper's plotting conventions: markers and colours of equilibria and of stability labels.
+
+- Equilibria (Fig. 4b): stable ● (solid circle), saddle □ (empty square), unstable ■ (solid square).
+- Stability label of a state at its condition (Figs. 11–13): STABLE ○ (empty circle),
+  UNSTABLE_REGION_EXISTS ★ (solid star), NO_STABLE_REGION △ (empty triangle); the text copy of the
+  paper loses its colours, so ours are green, red and blue. UNDECIDED states (no verdict within
+  the horizon) are grey diamonds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..equilibrium import SADDLE, STABLE, UNSTABLE
+from ..region.classify import NO_STABLE_REGION, STABLE_STATE, UNDECIDED, UNSTABLE_REGION_EXISTS
+
+EQUILIBRIUM_STYLES = {
+    STABLE: dict(marker="o", mfc="k", mec="k", ls="none", label="stable equilibrium"),
+    SADDLE: dict(marker="s", mfc="none", mec="k", ls="none", label="saddle"),
+    UNSTABLE: dict(marker="s", mfc="k", mec="k", ls="none", label="unstable equilibrium"),
+}
+"""Equilibrium kind → `Axes.plot` keyword arguments (paper Fig. 4b)."""
+
+LABEL_STYLES = {
+    STABLE_STATE: dict(marker="o", facecolors="none", edgecolors="tab:green", label="stable ○"),
+    UNSTABLE_REGION_EXISTS: dict(marker="*", facecolors="tab:red", edgecolors="tab:red",
+                                 label="unstable, a stable region exists ★"),
+    NO_STABLE_REGION: dict(marker="^", facecolors="none", edgecolors="tab:blue",
+                           label="unstable, no stable region △"),
+    UNDECIDED: dict(marker="d", facecolors="none", edgecolors="grey", label="undecided"),
+}
+"""Stability label → `Axes.scatter` keyword arguments (paper Figs. 11–13)."""
+
+
+def plot_equilibria(ax, x, y, kinds, **kw):
+    """Plot points (x, y) with the marker of each one's equilibrium kind; NaN points are skipped."""
+    x, y, kinds = np.asarray(x), np.asarray(y), np.asarray(kinds)
+    ok = np.isfinite(x) & np.isfinite(y)
+    for kind, style in EQUILIBRIUM_STYLES.items():
+        sel = ok & (kinds == kind)
+        if np.any(sel):
+            ax.plot(x[sel], y[sel], **{**style, **kw})
+
+
+def labelled_scatter(ax, x, y, labels, *args, s: float = 28, **kw):
+    """Scatter (x, y) (or (x, y, z) on 3-D axes: pass z in `args`) with each label's marker."""
+    x, y, labels = np.asarray(x), np.asarray(y), np.asarray(labels)
+    extra = [np.asarray(a) for a in args]
+    for value, style in LABEL_STYLES.items():
+        sel = labels == value
+        if np.any(sel):
+            ax.scatter(x[sel], y[sel], *(a[sel] for a in extra), s=s, linewidths=0.9,
+                       **{**style, **kw})
