@@ -5,6 +5,10 @@
 
 from __future__ import annotations
 
+import functools
+
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..region.classify import rk4_step
@@ -13,21 +17,26 @@ from ..region.summary import stable_region
 from .styles import plot_equilibria
 
 
-def _trajectories(model, cond, starts, t_end, dt):
-    """Forward RK4 trajectories from `starts` (n, 2), numpy (steps+1, n, 2)."""
-    import jax.numpy as jnp
+@functools.partial(jax.jit, static_argnames="steps")
+def _integrate(model, cond, starts, dt, steps: int):
+    """Forward RK4 paths (steps+1, n, 2) from `starts` (n, 2), one `lax.scan` over the steps."""
 
-    b, r = jnp.asarray(starts[:, 0]), jnp.asarray(starts[:, 1])
-
-    def f(bb, rr):
-        out = model.rhs(jnp.stack([bb, rr], -1), cond)
+    def f(b, r):
+        out = model.rhs(jnp.stack([b, r], -1), cond)
         return out[..., 0], out[..., 1]
 
-    path = [np.stack([b, r], -1)]
-    for _ in range(int(round(t_end / dt))):
-        b, r = rk4_step(f, b, r, dt)
-        path.append(np.stack([b, r], -1))
-    return np.asarray(path)
+    def step(state, _):
+        state = rk4_step(f, *state, dt)
+        return state, jnp.stack(state, -1)
+
+    _, path = jax.lax.scan(step, (starts[:, 0], starts[:, 1]), None, length=steps)
+    return jnp.concatenate([starts[None], path])
+
+
+def _trajectories(model, cond, starts, t_end, dt):
+    """Forward RK4 trajectories from `starts` (n, 2) for `t_end` s, numpy (steps+1, n, 2)."""
+    starts = jnp.asarray(starts, jnp.result_type(cond.vx, float))
+    return np.asarray(_integrate(model, cond, starts, dt, int(round(t_end / dt))))
 
 
 def phase_portrait(model, cond, ax=None, *, grid: StateGrid | None = None, region=None,
@@ -48,7 +57,6 @@ def phase_portrait(model, cond, ax=None, *, grid: StateGrid | None = None, regio
 
     **Returns:** the Axes.
     """
-    import jax.numpy as jnp
     import matplotlib.pyplot as plt
 
     grid = StateGrid.make(grid if grid is not None else StateGrid((-0.5, 0.5, 201), (-1.5, 1.5, 201)))
