@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 
-.PHONY: run test test-fast bench clean
+.PHONY: run test test-fast bench notebooks figures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,5 +31,13 @@ bench: $(STAMP)
 	$(PY) scripts/bench_region.py
 	$(PY) scripts/bench_lookup.py
 
+## notebooks: regenerate notebooks/*.ipynb from their jupytext .py sources (no outputs)
+notebooks: $(STAMP)
+	$(VENV)/bin/jupytext --to ipynb notebooks/*.py
+
+## figures: run every notebook at full size: PNG/CSV in $(OUT)/figures, executed notebooks in $(OUT)/notebooks
+figures: $(STAMP)
+	$(PY) scripts/reproduce_figures.py --out $(OUT)/figures --executed $(OUT)/notebooks
+
 clean:
-	rm -rf $(VENV) $(OUT) atlas/*.h5 atlas/*.h5.part
+	rm -rf $(VENV) $(OUT) atlas/*.h5 atlas/*.h5.part .jax_cache

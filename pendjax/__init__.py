@@ -25,7 +25,7 @@ _EXPORTS = {
     # atlases and sensitivities
     "Atlas": "atlas.query", "Sensitivity": "sensitivity",
 }
-_SUBMODULES = ("agility", "atlas", "calibrate", "critical", "dynamics", "equilibrium", "lookup",
+_SUBMODULES = ("agility", "atlas", "calibrate", "critical", "dynamics", "equilibrium", "gallery", "lookup",
                "manoeuvre", "params", "plot", "presets", "region", "sensitivity", "tires")
 
 __all__ = sorted(set(_EXPORTS) | set(_SUBMODULES))
