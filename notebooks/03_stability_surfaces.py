@@ -37,7 +37,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from pendjax import gallery
-from pendjax.atlas import build_atlas, load_spec, open_atlas
+from pendjax.atlas import build_atlas, is_current, load_spec, open_atlas
 from pendjax.atlas.plot import plot_sweep
 
 FULL = gallery.full_size()   # PENDJAX_SIZE=reduced (the test suite) runs small sizes
@@ -77,10 +77,7 @@ else:
     atlas_path = spec_path.with_suffix(".h5")
 spec = load_spec(spec_path)
 print(f"{spec_path}: {spec.size} conditions on a {spec.grid.beta_r[2]} × {spec.grid.r[2]} grid")
-stale = False
-if atlas_path.exists():
-    with open_atlas(atlas_path) as existing:
-        stale = existing.attrs.get("spec_sha256") != spec.sha256
+stale = atlas_path.exists() and not is_current(spec, atlas_path)
 if stale:
     print(f"{atlas_path} was built from another version of {spec_path}: rebuilding it")
 report = build_atlas(spec, atlas_path, resume=True, overwrite=stale or not FULL, progress=False)
@@ -127,6 +124,37 @@ print(f"{'sweep':>10} {'value':>9} {'unit':>5} {'area':>8} {'r_lo(0)':>8} {'r_hi
 for row in rows:
     print(f"{row['sweep']:>10} {row['value']:9.4g} {row['unit']:>5} {row['area_rad2_s']:8.4f} "
           f"{row['r_lo_at_beta_r_0']:8.3f} {row['r_hi_at_beta_r_0']:8.3f} {row['undecided']:6d}")
+
+# %% [markdown]
+# ## Critical steering angle along the sweeps
+#
+# The atlas also holds δ_c (both sides) of every condition, from `pj.critical_steering` (the
+# saddle-node of the primary branch; NaN where the branch meets none before |δ| = 0.35 rad). The
+# substitute saturates its front axle first and has no saddle-node at the nominal point; braking
+# (ΔF < 0) unloads the rear axle, which makes it rear-limited, and a fold appears: δ_c shrinks as
+# the braking grows, as the stable region does in Fig. 6(d). A slip ratio on both axles does the
+# same (the tires' lateral force falls more at the rear, which carries less load); speed alone
+# does not.
+
+# %%
+dc_rows = []
+for name in ("vx", "slip", "load_shift"):
+    sweep = atlas[name]
+    axis = sweep.varying[0]
+    dc = np.asarray(sweep.read("delta_c")).reshape(-1)
+    dc_neg = np.asarray(sweep.read("delta_c_neg")).reshape(-1)
+    for p, a, b in zip(sweep.axis(axis), dc, dc_neg):
+        dc_rows.append({"sweep": name, "axis": axis, "value": float(p), "delta_c_deg": float(np.degrees(a)),
+                        "delta_c_neg_deg": float(np.degrees(b))})
+gallery.save_table(dc_rows, "fig06_delta_c")
+for row in dc_rows:
+    print(f"{row['sweep']:>10} {row['axis']} = {row['value']:8.4g}: δ_c = {row['delta_c_deg']:7.3f}°, "
+          f"{row['delta_c_neg_deg']:7.3f}°")
+shift = {r["value"]: r["delta_c_deg"] for r in dc_rows if r["sweep"] == "load_shift"}
+assert np.isnan(shift[max(shift, key=lambda v: -abs(v))])          # no fold at ΔF = 0
+assert np.isfinite(shift[min(shift)])                               # a fold under hard braking
+assert all(np.isclose(r["delta_c_deg"], -r["delta_c_neg_deg"], rtol=1e-6, equal_nan=True)
+           for r in dc_rows)                                        # mirror symmetry in δ
 
 # %% [markdown]
 # The paper's trends, checked on the atlas: the region is largest at δ = 0 and shrinks as |δ|

@@ -3,8 +3,8 @@
 1. Ford Explorer substitute (`pendjax.presets`): δ = 0 equilibria and critical steering angles at
    25 m/s for every built-in tire, and a phase portrait (the paper's Fig. 4a).
 2. Builds `atlas/paper.toml` into `atlas/paper.h5` (resuming an interrupted build, reusing a
-   complete one), prints `pendjax atlas info`, and writes the Fig. 6 surfaces of its four one-axis
-   sweeps as PNG.
+   complete one, rebuilding one made from another version of the spec), prints `pendjax atlas
+   info`, and writes the Fig. 6 surfaces of its four one-axis sweeps as PNG.
 Usage: python scripts/main_job.py [--out out] [--spec atlas/paper.toml]
 """
 
@@ -60,8 +60,11 @@ def vehicle_facts(out: pathlib.Path) -> None:
 def atlas_job(spec: pathlib.Path, out: pathlib.Path) -> None:
     h5 = spec.with_suffix(".h5")
     print(f"\n== atlas: {spec} -> {h5} ==")
+    stale = h5.exists() and not pj.atlas.is_current(spec, h5)
+    if stale:
+        print(f"{h5} was built from another version of {spec}: rebuilding it")
     t0 = time.perf_counter()
-    cli(["atlas", "build", str(spec), "-o", str(h5), "--resume"])
+    cli(["atlas", "build", str(spec), "-o", str(h5), "--resume"] + (["--overwrite"] if stale else []))
     print(f"build: {time.perf_counter() - t0:.1f} s")
     cli(["atlas", "info", str(h5)])
     for sweep in ("delta", "vx", "slip", "load_shift"):

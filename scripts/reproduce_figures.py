@@ -7,7 +7,8 @@ by notebook. `--readme` also copies the README's figures into docs/img/ and prin
 Markdown. A notebook that fails is reported and the others still run; the exit status is 1 then.
 
 A persistent JAX compilation cache (`JAX_COMPILATION_CACHE_DIR`, default .jax_cache/) makes a
-second run much faster: the hybrid tire's continuation and region kernels compile in minutes cold.
+second run much faster: the hybrid tire's continuation and region kernels take tens of seconds
+to compile cold.
 
 Usage: python scripts/reproduce_figures.py [--out out/figures] [--executed out/notebooks]
                                           [--only 02_phase_portraits ...] [--size full|reduced]

@@ -17,7 +17,7 @@ import xarray as xr
 import pendjax as pj
 from pendjax.atlas import build as atlas_build
 from pendjax.atlas import store
-from pendjax.atlas.spec import load_spec
+from pendjax.atlas.spec import load_spec, parse_spec
 from pendjax.cli import main
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -134,6 +134,12 @@ def test_existing_output_or_part_file_is_not_overwritten_silently(tiny, tmp_path
         atlas_build.build_atlas(TINY, tmp_path / "x.h5", progress=False)
     report = atlas_build.build_atlas(TINY, tiny, resume=True, progress=False)
     assert report.conditions == 0  # already complete
+    # a complete atlas of another spec is never passed off as this one's
+    other = parse_spec(TINY.read_text().replace('title = "tiny test atlas"', 'title = "edited"'), "edited.toml")
+    assert atlas_build.is_current(TINY, tiny) and not atlas_build.is_current(other, tiny)
+    assert not atlas_build.is_current(TINY, tmp_path / "missing.h5")
+    with pytest.raises(store.AtlasError, match=r"tiny\.h5: complete, but built from another spec than edited\.toml"):
+        atlas_build.build_atlas(other, tiny, resume=True, progress=False)
 
 
 @pytest.mark.slow

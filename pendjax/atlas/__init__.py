@@ -10,7 +10,7 @@ paper's Fig. 6 stability surfaces. Names are re-exported lazily, so the numpy-on
 import importlib
 
 _EXPORTS = {
-    "BuildReport": "build", "build_atlas": "build",
+    "BuildReport": "build", "build_atlas": "build", "is_current": "build",
     "AtlasSpec": "spec", "SpecError": "spec", "load_spec": "spec", "parse_spec": "spec",
     "AtlasError": "store", "AtlasFile": "store", "open_atlas": "store",
     "Atlas": "query",

@@ -197,13 +197,25 @@ def part_path(out) -> pathlib.Path:
     return out.with_name(out.name + store.PART_SUFFIX)
 
 
+def is_current(spec, out) -> bool:
+    """True if `out` is a complete atlas built from exactly this spec text (an `AtlasSpec` or a
+    path); False if it is missing or was built from another spec. Raises `AtlasError` for a file
+    that is not a complete atlas."""
+    spec = spec if isinstance(spec, AtlasSpec) else load_spec(spec)
+    if not pathlib.Path(out).exists():
+        return False
+    with store.open_atlas(out) as done:
+        return done.attrs.get("spec_sha256") == spec.sha256
+
+
 def build_atlas(spec, out, *, resume: bool = False, overwrite: bool = False, executor=None,
           progress: bool = True) -> BuildReport:
     """Build the atlas of `spec` (an `AtlasSpec` or a path to a TOML file) into `out`.
 
     **Arguments:**
     - `out`: the final file; the build writes `<out>.part` and renames it when complete.
-    - `resume`: continue an interrupted `<out>.part` (same spec text) instead of refusing it.
+    - `resume`: continue an interrupted `<out>.part` (same spec text) instead of refusing it; a
+      complete `<out>` of the same spec is kept as it is (one of another spec is refused).
     - `overwrite`: replace an existing `<out>` or `<out>.part`.
     - `executor`: where chunks run (`LocalExecutor()` by default; see `cluster.DaskExecutor`).
     - `progress`: show a tqdm bar on stderr (chunks done, rate, ETA).
@@ -218,10 +230,12 @@ def build_atlas(spec, out, *, resume: bool = False, overwrite: bool = False, exe
         out.unlink(missing_ok=True)
         part.unlink(missing_ok=True)
     if out.exists():
-        if resume:
-            store.open_atlas(out).close()  # a complete file: nothing to do
-            return BuildReport(out, 0, 0.0)
-        raise store.AtlasError(f"{out}: exists; pass --overwrite to rebuild it")
+        if not resume:
+            raise store.AtlasError(f"{out}: exists; pass --overwrite to rebuild it")
+        if not is_current(spec, out):
+            raise store.AtlasError(f"{out}: complete, but built from another spec than {spec.source}; "
+                                   "pass --overwrite to rebuild it")
+        return BuildReport(out, 0, 0.0)  # a complete file of this spec: nothing to do
     writer = None
     if part.exists():
         if not resume:
