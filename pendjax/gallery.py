@@ -60,19 +60,17 @@ def _atomic(path: pathlib.Path, write) -> pathlib.Path:
     return path
 
 
-def save_figure(fig, name: str, *, dpi: int = 130) -> pathlib.Path:
-    """Write `fig` as `<figure_dir>/<name>.png` (never a partial file); return the path.
-
-    The figure stays open, so a notebook still shows it (the inline backend closes it after the cell).
-    """
-    path = figure_dir() / f"{name}.png"
-    return _atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png"))
+def write_figure(fig, path, *, dpi: int = 130) -> pathlib.Path:
+    """Write `fig` as a PNG at `path` (never a partial file); return the path."""
+    return _atomic(pathlib.Path(path),
+                   lambda tmp: fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png"))
 
 
-def save_table(rows: list[dict], name: str) -> pathlib.Path:
-    """Write dict rows (same keys) as `<figure_dir>/<name>.csv`; return the path."""
+def write_table(rows: list[dict], path) -> pathlib.Path:
+    """Write dict rows (same keys) as a CSV file at `path` (never a partial file); return the path."""
+    path = pathlib.Path(path)
     if not rows:
-        raise ValueError(f"table {name!r} has no rows")
+        raise ValueError(f"table {path.stem!r} has no rows")
 
     def write(tmp):
         with open(tmp, "w", newline="") as f:
@@ -80,7 +78,20 @@ def save_table(rows: list[dict], name: str) -> pathlib.Path:
             writer.writeheader()
             writer.writerows(rows)
 
-    return _atomic(figure_dir() / f"{name}.csv", write)
+    return _atomic(path, write)
+
+
+def save_figure(fig, name: str, *, dpi: int = 130) -> pathlib.Path:
+    """`write_figure` to `<figure_dir>/<name>.png`.
+
+    The figure stays open, so a notebook still shows it (the inline backend closes it after the cell).
+    """
+    return write_figure(fig, figure_dir() / f"{name}.png", dpi=dpi)
+
+
+def save_table(rows: list[dict], name: str) -> pathlib.Path:
+    """`write_table` to `<figure_dir>/<name>.csv`."""
+    return write_table(rows, figure_dir() / f"{name}.csv")
 
 
 def execute_notebook(path, *, size: str = "full", figures, executed=None, timeout: int | None = None):

@@ -16,7 +16,6 @@ Usage: python scripts/pendulum_turn.py [OUT] [--ax-max 1.5 3] [--labeler region|
 from __future__ import annotations
 
 import argparse
-import csv
 import pathlib
 import sys
 import time
@@ -33,6 +32,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pendjax as pj  # noqa: E402
 from pendjax.manoeuvre import (  # noqa: E402
     compare, equilibrium_labeler, explorer_twotrack, region_labeler)
+from pendjax.gallery import write_figure, write_table  # noqa: E402
 from pendjax.plot import pendulum as figures  # noqa: E402
 
 
@@ -42,20 +42,6 @@ def pick_labeler(kind: str, model):
     if kind == "region":
         return region_labeler(rear_slip), "pendjax.region.classify_states"
     return equilibrium_labeler(rear_slip), "forward integration (manoeuvre.equilibrium_labeler)"
-
-
-def write_table(rows, path: pathlib.Path):
-    """Write the dict rows (same keys) as a CSV file at `path`."""
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-
-
-def save(fig, path: pathlib.Path):
-    """Write `fig` as a PNG at `path` and close it."""
-    fig.savefig(path, dpi=130, bbox_inches="tight")
-    plt.close(fig)
 
 
 def main(argv=None):
@@ -87,7 +73,9 @@ def main(argv=None):
              ("fig12_13_stability", figures.plot_stability_3d, runs),
              ("fig14_agility", figures.plot_agility, runs)]
     for name, plot, data in plots:
-        save(plot(data), out / f"{name}.png")
+        fig = plot(data)
+        write_figure(fig, out / f"{name}.png")
+        plt.close(fig)
     print(f"wrote {out}/table3.csv and figures in {time.perf_counter() - start:.1f} s")
     return 0
 
