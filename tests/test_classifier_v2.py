@@ -176,10 +176,6 @@ def test_sorting_networks_sort_every_input(d):
     values = np.stack([1.0 - np.cumsum(weights[:-1], axis=0)[k] for k in range(d)], axis=1)
     np.testing.assert_array_equal(values, -np.sort(-bits, axis=1))
     np.testing.assert_array_equal(np.sum(weights, axis=0), 1.0)
-    for x in bits[::5]:  # the scalar path: the same weights and end vertex
-        one = interp.SCALAR.simplex(list(x), tuple(10 ** k for k in range(d)))
-        assert one[0][-1] == sum(10 ** k for k in range(d))
-        assert sorted(one[1]) == sorted(w[int(x @ 2 ** np.arange(d))] for w in weights)
 
 
 # -- a built atlas whose horizon is far too short ------------------------------------------------

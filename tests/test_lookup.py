@@ -2,12 +2,15 @@
 surfaces are linear in every axis, so multilinear interpolation must reproduce them exactly off
 the grid; also the jax-free, one-way imports, NaN and out-of-range handling, and the sweep choice."""
 
+import math
 import pathlib
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pendjax.atlas import build as atlas_build
 from pendjax.atlas import store
@@ -154,6 +157,77 @@ def test_scalar_path_equals_array_path(synthetic):
         assert one.label == batch.label[k] and one.margin == batch.margin[k]
 
 
+def random_columns(c, beta_r, r):
+    """Columns of 0–2 random stable intervals (nonlinear in every axis: no interpolation rule
+    reproduces them by accident), `exists` random where no column is stable, and random
+    UNDECIDED points outside the intervals; the same for the same conditions."""
+    rng = np.random.default_rng(int.from_bytes(
+        np.stack([c[a] for a in ("delta", "vx", "slip_f", "slip_r", "load_shift")]).tobytes()[:8],
+        "little") % 2 ** 32)
+    n, nb = c["vx"].size, beta_r.size
+    edges = np.sort(rng.uniform(r[0], r[-1], (n, nb, 4)), axis=-1)
+    count = rng.integers(0, 3, (n, nb))
+    keep = np.arange(2)[None, None, :] < count[..., None]
+    lo, hi = np.where(keep, edges[..., 0::2], np.nan), np.where(keep, edges[..., 1::2], np.nan)
+    inside = np.any((r[None, None, None, :] >= lo[..., None]) & (r <= hi[..., None]), axis=2)
+    labels = np.where(inside, 0, Outcome.DIVERGED)
+    labels = np.where(~inside & (rng.random(labels.shape) < 0.08), Outcome.UNDECIDED, labels)
+    exists = (count.max(axis=1) > 0) | (rng.random(n) < 0.5)
+    return {"interval_lo": lo, "interval_hi": hi, "exists": exists.astype(np.int8),
+            "labels": labels.astype(np.int8)}
+
+
+@pytest.fixture(scope="module")
+def synthetic_lookup(tmp_path_factory):
+    return Lookup.open(write_atlas(tmp_path_factory.mktemp("random") / "random.h5", SPEC,
+                                   random_columns))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_scalar_path_equals_array_path_on_nodes_ties_and_edges(synthetic_lookup, data):
+    """The scalar path (`pendjax.atlas.scalar`) against the numpy path, query by query, on an
+    atlas of random intervals: on nodes, cell midpoints (fractions that tie across axes), axis
+    ends within and beyond the tolerance, outside the axes, NaN and ±inf, in every
+    `out_of_range` mode, on every sweep."""
+    atlas = synthetic_lookup
+    name = data.draw(st.sampled_from(atlas.groups))
+    meta = atlas.metas[name]
+
+    def value(axis):
+        a = np.asarray(axis)
+        k = data.draw(st.integers(0, a.size - 2))
+        return data.draw(st.sampled_from([
+            float(a[k]), float(0.5 * (a[k] + a[k + 1])), float(a[0] - 1e-9), float(a[-1] + 1e-9),
+            data.draw(st.floats(float(a[0]), float(a[-1])))]))
+
+    q = {"beta_r": value(meta.beta_r),
+         "r": value(np.linspace(*meta.r_window, meta.n_r))}
+    q.update({d: value(a) for d, a in zip(meta.dims, meta.axes)})
+    for fixed, v in meta.fixed:
+        if data.draw(st.booleans()):
+            q[fixed] = data.draw(st.sampled_from([v, v + 1e-9]))
+    if data.draw(st.integers(0, 3)) == 0:  # one argument without an answer, or outside
+        outlier = data.draw(st.sampled_from(sorted(q)))
+        q[outlier] = data.draw(st.sampled_from([q[outlier] + 10.0, math.nan, math.inf, -math.inf]))
+    mode = data.draw(st.sampled_from(["error", "clip", "nan"]))
+
+    def answer(**query):
+        try:
+            return atlas.assess(**query, group=name, out_of_range=mode)
+        except (OutOfRange, ValueError) as err:
+            return type(err)
+
+    one = answer(**q)
+    batch = answer(**{k: np.array([v]) for k, v in q.items()})
+    if isinstance(one, type):
+        assert one is batch
+        return
+    assert isinstance(one.label, Label) and isinstance(one.margin, float)
+    assert one.label == batch.label[0]
+    np.testing.assert_array_equal([one.margin, one.undecided], [batch.margin[0], batch.undecided[0]])
+
+
 def test_chunked_batches_equal_one_pass(synthetic, monkeypatch):
     atlas = Lookup.open(synthetic)
     q = random_full_queries(np.random.default_rng(6), 300)
@@ -246,8 +320,8 @@ def assert_imports(statement: str, absent: str) -> None:
     assert done.returncode == 0, done.stderr
 
 
-@pytest.mark.parametrize("module", ["pendjax.lookup", "pendjax.atlas.lookup",
-                                    "pendjax.atlas.interp", "pendjax.atlas.store"])
+@pytest.mark.parametrize("module", ["pendjax.lookup", "pendjax.atlas.lookup", "pendjax.atlas.interp",
+                                    "pendjax.atlas.scalar", "pendjax.atlas.store"])
 def test_numpy_readers_import_without_jax(module):
     # the packages re-export lazily, so the numpy path (lookup, interp, store) never imports JAX
     assert_imports(f"import {module}", "jax")

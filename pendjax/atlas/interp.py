@@ -1,8 +1,9 @@
 """The atlas classifier's one algorithm, written once against an array namespace `xp`.
 
-`evaluate(xp, meta, data, ...)` runs unchanged with `xp` = `NUMPY`, `SCALAR` (plain Python floats,
-for the microsecond single-query path of `pendjax.atlas.lookup`) or the jax.numpy namespace that
-`pendjax.atlas.query` builds with `namespace` and jits. This module imports numpy only, never JAX.
+`evaluate(xp, meta, data, ...)` runs unchanged with `xp` = `NUMPY` or the jax.numpy namespace that
+`pendjax.atlas.query` builds with `namespace` and jits; `pendjax.atlas.scalar` writes the same
+steps out in plain Python for one query of Python numbers (the microsecond path of
+`pendjax.atlas.lookup`). This module imports numpy only, never JAX.
 
 **What a node holds.** `load` lays the surfaces of a sweep out as one row per (condition, β_r
 column) node with everything a query needs from it (`FIELDS`; stored field-major for numpy, whose
@@ -71,7 +72,6 @@ Values within `TOL` of an axis end are clamped onto it in every mode.
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import functools
 import math
@@ -233,12 +233,11 @@ def _widen(lo: float, hi: float) -> tuple[float, float]:
 
 
 class Data(NamedTuple):
-    """The arrays of one sweep, in the namespace's own type (numpy/jax arrays, or Python tuples).
+    """The arrays of one sweep, in the namespace's own type (numpy or jax arrays).
 
     `axes` (per varying dim) and `beta_r` are the axis values; `rows` the node rows (see the
     module docstring), nodes in C order of (varying dims, β_r), in the layout of the namespace's
-    `blend`: an array (fields, nodes) for `NUMPY` (as `load` gives it), (nodes, fields) for JAX,
-    a list of node tuples for `SCALAR` (`as_lists`).
+    `blend`: an array (fields, nodes) for `NUMPY` (as `load` gives it), (nodes, fields) for JAX.
     """
 
     axes: tuple
@@ -273,13 +272,6 @@ def load(sweep) -> tuple[SweepMeta, Data]:
                      beta_r=tuple(map(float, beta_r)), r_window=(float(r[0]), float(r[-1])),
                      n_r=int(r.size), intervals=(len(columns) - len(FIELDS)) // 3)
     return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns))
-
-
-def as_lists(data: Data) -> Data:
-    """`data` as Python tuples, for `SCALAR`."""
-    return Data(axes=tuple(tuple(map(float, a)) for a in data.axes),
-                beta_r=tuple(map(float, data.beta_r)),
-                rows=[tuple(row) for row in data.rows.T.tolist()])
 
 
 # -- the namespaces --------------------------------------------------------------------------------
@@ -359,39 +351,10 @@ NUMPY = namespace(np, np.take, blend_columns)
 """numpy as the `xp` of `evaluate` (`Data.rows` field-major, as `load` gives it)."""
 
 
-def _scalar_cell(axis, xc, a0, inv_step):
-    i = bisect.bisect_right(axis, xc) - 1
-    return 0 if i < 0 else min(i, len(axis) - 2)
-
-
-def _scalar_simplex(ts, strides):
-    """`_sorted_simplex` by one sort (the same weights; the same vertices but where fractions
-    tie, and there the vertex between them weighs 0)."""
-    offsets, weights, offset, previous = [0], [], 0, 1.0
-    for k in sorted(range(len(ts)), key=ts.__getitem__, reverse=True):
-        offset += strides[k]
-        offsets.append(offset)
-        weights.append(previous - ts[k])
-        previous = ts[k]
-    return offsets, weights + [previous]
-
-
-def _scalar_blend(rows, index, offsets, weights):
-    total = [weights[0] * x for x in rows[index + offsets[0]]]
-    for offset, weight in zip(offsets[1:], weights[1:]):
-        total = [a + weight * x for a, x in zip(total, rows[index + offset])]
-    return total
-
-
-SCALAR = types.SimpleNamespace(
-    inf=math.inf, nan=math.nan, isfinite=math.isfinite, minimum=min, maximum=max, abs=abs,
-    asarray=lambda x, dtype=None: float(x), take=operator.getitem, cell=_scalar_cell,
-    clip=lambda x, lo, hi: lo if x < lo else hi if x > hi else x,
-    where=lambda c, a, b: a if c else b, logical_not=operator.not_, simplex=_scalar_simplex,
-    blend=_scalar_blend)
-"""The `xp` of `evaluate` on Python floats (the single-query fast path; plain functions in a
-namespace, so each use is one dictionary lookup)."""
-
+SCALAR = types.SimpleNamespace(isfinite=math.isfinite, abs=abs, logical_not=operator.not_,
+                               asarray=lambda x, dtype=None: float(x))
+"""Python floats as the `xp` of `choose` and `inside` (the sweep choice of a single query; its
+answer is `pendjax.atlas.scalar`'s)."""
 
 
 # -- the algorithm ---------------------------------------------------------------------------------
@@ -509,6 +472,13 @@ def _decide(xp, meta: SweepMeta, fields: list, r):
     return label, xp.where(undecided, xp.nan, margin), count / meta.n_r
 
 
+def check_out_of_range(out_of_range: str) -> None:
+    """Raise `ValueError` unless `out_of_range` is one of `OUT_OF_RANGE`."""
+    if out_of_range not in OUT_OF_RANGE:
+        raise ValueError(f"out_of_range must be one of {', '.join(map(repr, OUT_OF_RANGE))}, "
+                         f"got {out_of_range!r}")
+
+
 def evaluate(xp, meta: SweepMeta, data: Data, beta_r, r, cond: dict, out_of_range: str = "error"):
     """(label, margin, undecided, ok) of queries in one sweep (see the module docstring).
 
@@ -516,9 +486,7 @@ def evaluate(xp, meta: SweepMeta, data: Data, beta_r, r, cond: dict, out_of_rang
     false where a finite query lies outside the sweep's axes: with `out_of_range="error"` the
     caller raises there (`check_inside`), "nan" makes those queries INVALID, "clip" ignores it.
     """
-    if out_of_range not in OUT_OF_RANGE:
-        raise ValueError(f"out_of_range must be one of {', '.join(map(repr, OUT_OF_RANGE))}, "
-                         f"got {out_of_range!r}")
+    check_out_of_range(out_of_range)
     beta_r, r, xs, checks = _floats(xp, beta_r, r, cond, meta)
     finite = xp.isfinite(beta_r) & xp.isfinite(r)
     for x in (*xs, *(c[0] for c in checks)):
@@ -581,8 +549,7 @@ def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | 
     `ValueError` when no sweep can take the arguments.
     """
     if group is not None:
-        if group not in metas:
-            raise ValueError(f"no sweep {group!r} in this atlas; it has {', '.join(metas)}")
+        check_group(metas, group)
         return group
     if len(metas) == 1:
         return next(iter(metas))
@@ -603,6 +570,12 @@ def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | 
     if best is None:
         raise ValueError("no sweep of this atlas takes these arguments: " + "; ".join(reasons))
     return best
+
+
+def check_group(metas: dict, group: str) -> None:
+    """Raise `ValueError` unless the atlas has a sweep named `group`."""
+    if group not in metas:
+        raise ValueError(f"no sweep {group!r} in this atlas; it has {', '.join(metas)}")
 
 
 def _probe(xp, beta_r, r, cond: dict):

@@ -7,8 +7,8 @@ gives their signed yaw-rate margin in rad/s; `assess(...)` adds the share of the
 each answer that is UNDECIDED. The algorithm (interpolation, stable intervals, UNDECIDED data,
 `exists`, out-of-range choices) is the one of `pendjax.atlas.query.Atlas.classify`, shared through
 `pendjax.atlas.interp`, whose docstring states it; both paths give the same answers. A query of
-Python floats takes a scalar path (bisection and a sort on Python tuples, no numpy arrays) that
-costs microseconds.
+Python numbers takes the scalar path of `pendjax.atlas.scalar` (the same steps on Python tuples,
+no numpy arrays), which costs microseconds.
 
     from pendjax.atlas.lookup import Lookup, Label     # or pendjax.lookup, the same names
     atlas = Lookup.open("atlas/paper.h5")
@@ -23,8 +23,8 @@ import os
 
 import numpy as np
 
-from ..conventions import Label
-from . import contents, interp
+from ..conventions import CONDITION_NAMES, Label
+from . import contents, interp, scalar
 from .interp import Assessment, Classification, OutOfRange
 from .store import AtlasError, open_atlas
 
@@ -32,13 +32,18 @@ __all__ = ["AtlasError", "Assessment", "Classification", "Label", "Lookup", "Out
            "read_sweeps"]
 
 _SCALARS = (float, int)
-_LABELS = {int(v): v for v in Label}
+_PLAIN = frozenset({float, int, type(None)})
 
 
-def _is_scalar(beta_r, r, cond: dict) -> bool:
-    """Whether a query is of Python numbers only, booleans aside (then it takes the
-    `interp.SCALAR` path; anything else is checked by `interp.check_arguments`)."""
-    given = (v for v in cond.values() if v is not None)
+def _is_scalar(beta_r, r, values) -> bool:
+    """Whether a query (the state, and the condition `values`: None where omitted) is of Python
+    numbers only, booleans aside (then it takes the `pendjax.atlas.scalar` path; anything else is
+    checked by `interp.check_arguments`). Exact float/int types are recognised by one set test."""
+    if beta_r is None or r is None:
+        return False
+    if {type(beta_r), type(r), *map(type, values)} <= _PLAIN:
+        return True
+    given = (v for v in values if v is not None)
     return all(isinstance(v, _SCALARS) and not isinstance(v, bool) for v in (beta_r, r, *given))
 
 
@@ -64,7 +69,7 @@ class Lookup(contents.SweepContents):
         self.path = path
         self.metas = {k: m for k, (m, _) in sweeps.items()}
         self._data = {k: d for k, (_, d) in sweeps.items()}
-        self._lists: dict[str, interp.Data] = {}
+        self._scalar: dict[str, scalar.ScalarSweep] = {}
         self.group = group
 
     @classmethod
@@ -93,8 +98,9 @@ class Lookup(contents.SweepContents):
         rad/s (> 0 inside; −inf where no column is stable; NaN where UNDECIDED or INVALID); a
         `Label` and a float for a query of Python scalars.
         """
-        cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
-        return Classification(*self._answer(beta_r, r, cond, group, out_of_range)[:2])
+        label, margin, _ = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group,
+                                        out_of_range)
+        return Classification(label, margin)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None, load_shift=None,
                group: str | None = None, out_of_range: str = "error") -> Assessment:
@@ -103,40 +109,42 @@ class Lookup(contents.SweepContents):
         **Returns:** `Assessment(label, margin, undecided)` (`undecided`: float64, NaN where
         INVALID; a float for a query of Python scalars).
         """
-        cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
-        return Assessment(*self._answer(beta_r, r, cond, group, out_of_range))
+        return Assessment(*self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group,
+                                        out_of_range))
 
-    def _answer(self, beta_r, r, cond: dict, group, out_of_range: str) -> tuple:
-        scalar = _is_scalar(beta_r, r, cond)
-        if not scalar:
+    def _answer(self, beta_r, r, values: tuple, group, out_of_range: str) -> tuple:
+        """(label, margin, undecided) of queries with the condition `values` in
+        `CONDITION_NAMES` order (None: omitted)."""
+        if not _is_scalar(beta_r, r, values):
+            cond = dict(zip(CONDITION_NAMES, values))
             interp.check_arguments(beta_r, r, cond)
-        xp = interp.SCALAR if scalar else interp.NUMPY
-        name = interp.choose(xp, self.metas, beta_r, r, cond, group or self.group)
-        meta = self.metas[name]
-        if not scalar:
-            return _batched(meta, self._data[name], beta_r, r, cond, out_of_range)
-        label, margin, undecided, inside = interp.evaluate(xp, meta, self._scalar_data(name),
-                                                           beta_r, r, cond, out_of_range)
-        if out_of_range == "error":
-            interp.check_inside(meta, inside, beta_r, r, cond)
-        return _LABELS[label], margin, undecided
+            name = interp.choose(interp.NUMPY, self.metas, beta_r, r, cond, group or self.group)
+            return _batched(self.metas[name], self._data[name], beta_r, r, cond, out_of_range)
+        name = group or self.group
+        if name is None:
+            name = interp.choose(interp.SCALAR, self.metas, beta_r, r,
+                                 dict(zip(CONDITION_NAMES, values)), None)
+        sweep = self._scalar.get(name) or self._scalar_sweep(name)
+        label, margin, undecided, ok = sweep.answer(beta_r, r, values, out_of_range)
+        if not ok and out_of_range == "error":
+            interp.check_inside(sweep.meta, False, beta_r, r, dict(zip(CONDITION_NAMES, values)))
+        return label, margin, undecided
 
     def sweep_for(self, beta_r, r, *, group: str | None = None, **cond) -> str:
         """The name of the sweep `classify` would answer these queries from."""
-        scalar = _is_scalar(beta_r, r, cond)
-        if not scalar:
+        one = _is_scalar(beta_r, r, tuple(cond.values()))
+        if not one:
             interp.check_arguments(beta_r, r, cond)
-        xp = interp.SCALAR if scalar else interp.NUMPY
+        xp = interp.SCALAR if one else interp.NUMPY
         return interp.choose(xp, self.metas, beta_r, r, cond, group or self.group)
 
     def _sweep_metas(self):
         return self.metas.values()
 
-    def _scalar_data(self, name: str) -> interp.Data:
-        data = self._lists.get(name)
-        if data is None:
-            data = self._lists[name] = interp.as_lists(self._data[name])
-        return data
+    def _scalar_sweep(self, name: str) -> scalar.ScalarSweep:
+        interp.check_group(self.metas, name)
+        sweep = self._scalar[name] = scalar.ScalarSweep(self.metas[name], self._data[name])
+        return sweep
 
 
 CHUNK = 16384
