@@ -18,7 +18,7 @@ from pendjax.atlas.query import Atlas
 from pendjax.cli import main
 from pendjax.atlas.lookup import Label, Lookup
 from pendjax.conventions import Outcome
-from test_lookup import random_full_queries, surfaces, write_synthetic
+from test_lookup import SPEC, random_columns, random_full_queries, surfaces, write_atlas, write_synthetic
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -44,7 +44,7 @@ def mixed_queries(rng, n):
 
 def test_jax_and_numpy_paths_agree(synthetic, atlas):
     q = mixed_queries(np.random.default_rng(3), 3000)
-    assert 3000 > query.CHUNK and 3000 % query.CHUNK  # the chunked path, padded
+    assert 3000 > query.CHUNK and 3000 % query.CHUNK  # the chunked path, its last chunk overlapping
     a, b = Lookup.open(synthetic).classify(**q, out_of_range="nan"), \
         atlas.classify(**q, out_of_range="nan")
     np.testing.assert_array_equal(np.asarray(b.label), a.label)
@@ -52,6 +52,28 @@ def test_jax_and_numpy_paths_agree(synthetic, atlas):
     for code in (Label.INVALID, Label.STABLE, Label.UNSTABLE_REGION_EXISTS):
         assert np.any(a.label == code)
     assert np.any(a.margin == -np.inf)
+
+
+def test_jax_and_numpy_paths_agree_on_random_intervals(tmp_path):
+    """On an atlas of 0–2 random intervals per column (nonlinear surfaces, UNDECIDED points),
+    over every sweep: the same labels, margins to 1e-12 rad/s, the same UNDECIDED shares, for
+    a batch larger than a chunk and for a single query."""
+    path = write_atlas(tmp_path / "random.h5", SPEC, random_columns)
+    lookup, atlas = Lookup.open(path), Atlas.open(path)
+    rng = np.random.default_rng(8)
+    for name, meta in lookup.metas.items():
+        n = 2 * query.CHUNK + 123
+        q = {"beta_r": rng.uniform(meta.beta_r[0], meta.beta_r[-1], n),
+             "r": rng.uniform(*meta.r_window, n)}
+        q.update({d: rng.uniform(a[0], a[-1], n) for d, a in zip(meta.dims, meta.axes)})
+        a = lookup.assess(**q, group=name)
+        for b in (atlas.assess(**q, group=name),
+                  atlas.assess(**{k: v[:1] for k, v in q.items()}, group=name)):
+            m = b.label.shape[0]
+            np.testing.assert_array_equal(np.asarray(b.label), a.label[:m])
+            np.testing.assert_allclose(np.asarray(b.margin), a.margin[:m], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(np.asarray(b.undecided), a.undecided[:m], rtol=0, atol=1e-15)
+        assert len(set(a.label.tolist())) >= 3  # several labels, UNDECIDED among them somewhere
 
 
 def test_margin_sign_agrees_with_label(atlas):

@@ -6,8 +6,8 @@ steps out in plain Python for one query of Python numbers (the microsecond path 
 `pendjax.atlas.lookup`). This module imports numpy only, never JAX.
 
 **What a node holds.** `load` lays the surfaces of a sweep out as one row per (condition, β_r
-column) node with everything a query needs from it (`FIELDS`; stored field-major for numpy, whose
-fastest gather is one per field, node-major for XLA, whose is one row per vertex):
+column) node with everything a query needs from it (`FIELDS`; stored field-major: the fastest
+gather on numpy and XLA:CPU alike is one per field):
 `exists` (0/1), `undecided` (the column's UNDECIDED grid points; all n_r of them where the column
 holds more stable intervals than the file stores, since the others are unknown), and per stable
 interval k < K (K: the most any column of the sweep holds, ≤ the file's `interval` dimension) its
@@ -237,7 +237,7 @@ class Data(NamedTuple):
 
     `axes` (per varying dim) and `beta_r` are the axis values; `rows` the node rows (see the
     module docstring), nodes in C order of (varying dims, β_r), in the layout of the namespace's
-    `blend`: an array (fields, nodes) for `NUMPY` (as `load` gives it), (nodes, fields) for JAX.
+    `blend`: an array (fields, nodes), field-major, as `load` gives it.
     """
 
     axes: tuple
@@ -278,10 +278,10 @@ def load(sweep) -> tuple[SweepMeta, Data]:
 
 FUNCTIONS = ("asarray", "isfinite", "minimum", "maximum", "abs", "clip", "where", "logical_not",
              "floor", "searchsorted", "inf", "nan")
-"""The names `evaluate` and the array helpers use of an array module, besides `take` (a gather),
-`cell` (the cell index of clamped values on a sorted axis, exact), `simplex` (the vertices and
-weights of step 2) and `blend` (the weighted sum of the vertices' rows), which each namespace does
-its fastest way."""
+"""The names `evaluate` and the array helpers use of an array module, besides `take` (a gather,
+which each namespace does its fastest way), `cell` (the cell index of clamped values on a sorted
+axis, exact), `simplex` (the vertices and weights of step 2) and `blend` (the weighted sum of the
+vertices' fields)."""
 
 
 NETWORKS = {1: (), 2: ((0, 1),), 3: ((0, 2), (0, 1), (1, 2)),
@@ -299,9 +299,9 @@ def _sorted_simplex(xp, ts: list, strides: tuple):
     the order of equal fractions does not matter, the vertex between them weighs 0)."""
     ts, steps = list(ts), list(strides)
     for i, j in NETWORKS[len(ts)]:
-        swap = ts[i] < ts[j]
+        exchange = (steps[j] - steps[i]) * (ts[i] < ts[j])  # by arithmetic: 2x numpy's where
         ts[i], ts[j] = xp.maximum(ts[i], ts[j]), xp.minimum(ts[i], ts[j])
-        steps[i], steps[j] = xp.where(swap, steps[j], steps[i]), xp.where(swap, steps[i], steps[j])
+        steps[i], steps[j] = steps[i] + exchange, steps[j] - exchange
     offsets, weights, offset, previous = [0], [], 0, 1.0
     for t, step in zip(ts, steps):
         offset = offset + step
@@ -323,31 +323,32 @@ def _cell(xp, axis, xc, a0: float, inv_step):
     return g + ((xc >= xp.take(axis, g + 1)) & (g < n - 2))
 
 
-def blend_columns(columns, index, offsets: list, weights: list) -> list:
+def _blend(xp, columns, index, offsets: list, weights: list) -> list:
     """The fields Σ_p w_p F[index + offset_p] of field-major `columns` (fields, nodes): one
-    gather per field and vertex (numpy's fastest way; each field comes out contiguous)."""
+    gather per field and vertex, summed in vertex order (the fastest layout on numpy and on
+    XLA:CPU, where it is ~2.5x a gather of node rows; each field comes out contiguous)."""
     vertices = [index + offset for offset in offsets]
     fields = []
     for column in columns:
-        total = column.take(vertices[0]) * weights[0]
+        total = xp.take(column, vertices[0]) * weights[0]
         for vertex, weight in zip(vertices[1:], weights[1:]):
-            total += column.take(vertex) * weight
+            total += xp.take(column, vertex) * weight  # in place on numpy
         fields.append(total)
     return fields
 
 
-def namespace(module, take, blend) -> types.SimpleNamespace:
+def namespace(module, take) -> types.SimpleNamespace:
     """The `xp` of `evaluate` over an array module (numpy, jax.numpy): its `FUNCTIONS`, the
-    elementwise cell search and sorted simplex above, `take(array, index)` (a gather of indices
-    known to be in bounds) and `blend` for its layout of `Data.rows`."""
-    xp = types.SimpleNamespace(**{k: getattr(module, k) for k in FUNCTIONS}, take=take,
-                               blend=blend)
+    elementwise cell search, sorted simplex and blend above, and `take(array, index)` (a gather
+    of indices known to be in bounds)."""
+    xp = types.SimpleNamespace(**{k: getattr(module, k) for k in FUNCTIONS}, take=take)
     xp.cell = functools.partial(_cell, xp)
     xp.simplex = functools.partial(_sorted_simplex, xp)
+    xp.blend = functools.partial(_blend, xp)
     return xp
 
 
-NUMPY = namespace(np, np.take, blend_columns)
+NUMPY = namespace(np, np.take)
 """numpy as the `xp` of `evaluate` (`Data.rows` field-major, as `load` gives it)."""
 
 

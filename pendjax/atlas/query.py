@@ -41,43 +41,64 @@ def _take(array, index):
     return array.at[index].get(mode="promise_in_bounds")
 
 
-def _blend_rows(rows, index, offsets: list, weights: list) -> list:
-    """`interp.blend_columns` of node-major `rows` (nodes, fields): one row gather per simplex
-    vertex (on XLA:CPU about twice as fast as a gather per field and vertex)."""
-    total = 0.0
-    for offset, weight in zip(offsets, weights):
-        total = total + _take(rows, index + offset) * weight[..., None]
-    return [total[..., k] for k in range(rows.shape[1])]
-
-
-JNP = interp.namespace(jnp, _take, _blend_rows)
-"""jax.numpy as the `xp` of `interp.evaluate`, on node-major rows."""
+JNP = interp.namespace(jnp, _take)
+"""jax.numpy as the `xp` of `interp.evaluate`."""
 
 
 CHUNK = 2048
-"""Queries per step of a large batch (`lax.map` over chunks keeps the corner gathers in cache:
+"""Queries per step of a large batch (a loop over chunks keeps the corner gathers in cache:
 about twice the throughput of one pass over 10^6 queries on XLA:CPU)."""
 
+_OK = 16
+"""The packed answer's imaginary part is the label code + `_OK` where the query is inside (codes
+lie in −8..7, so both come back exactly)."""
 
-@functools.partial(jax.jit, static_argnums=(0, 5))
-def _evaluate(meta, data, beta_r, r, cond, out_of_range):
+
+@functools.partial(jax.jit, static_argnums=(0, 5, 6))
+def _evaluate(meta, data, beta_r, r, cond, out_of_range, undecided: bool):
+    """(label int8, margin, undecided share or None, ok) of `interp.evaluate` over a batch.
+
+    Each pass returns ONE array per query: XLA:CPU fuses a one-output body into a single loop,
+    while with several outputs it splits the gathers into dozens of loops (3x slower). So the
+    label (and the inside flag) ride exactly in the imaginary part of a complex margin, and the
+    undecided share, wanted by `assess` only, takes its own pass.
+    """
     names = [k for k, v in cond.items() if v is not None]
     args = [jnp.asarray(a, dtype=float) for a in (beta_r, r, *(cond[k] for k in names))]
+
+    def answer(b, rr, *values):
+        return interp.evaluate(JNP, meta, data, b, rr, dict(zip(names, values)), out_of_range)
+
+    def packed(*xs):
+        label, margin, _, ok = answer(*xs)
+        return jax.lax.complex(margin, jnp.asarray(label, margin.dtype) + _OK * ok)
+
+    z = _chunked(packed, args)
+    ok = z.imag > _OK / 2
+    label = (z.imag - _OK * ok).astype(jnp.int8)
+    share = _chunked(lambda *xs: answer(*xs)[2], args) if undecided else None
+    return label, z.real, share, ok
+
+
+def _chunked(fn, args: list):
+    """`fn(*args)` (one output array, elementwise over the broadcast `args`), `CHUNK` queries at a
+    time where the batch is larger: each step slices its chunk out of the flat arguments and
+    writes its answers in place (no padded copies); the last chunk is moved back to end at the
+    batch's end, overlapping the one before with the same queries, hence the same answers."""
     shape = jnp.broadcast_shapes(*(a.shape for a in args))
     size = int(np.prod(shape, dtype=np.int64))
-
-    def run(b, rr, *values):
-        label, margin, undecided, ok = interp.evaluate(JNP, meta, data, b, rr,
-                                                       dict(zip(names, values)), out_of_range)
-        return jnp.asarray(label).astype(jnp.int8), margin, undecided, ok
-
     if size <= CHUNK:
-        return run(*args)
-    pad = -size % CHUNK
-    flat = [jnp.pad(jnp.broadcast_to(a, shape).reshape(-1), (0, pad), mode="edge").reshape(-1, CHUNK)
-            for a in args]
-    out = jax.lax.map(lambda xs: run(*xs), flat)
-    return tuple(x.reshape(-1)[:size].reshape(shape) for x in out)
+        return jnp.broadcast_to(fn(*args), shape)
+    flat = [jnp.broadcast_to(a, shape).reshape(-1) for a in args]
+    kind = jax.eval_shape(fn, *(jax.ShapeDtypeStruct((CHUNK,), a.dtype) for a in flat))
+
+    def step(i, out):
+        start = jnp.minimum(i * CHUNK, size - CHUNK)
+        part = fn(*(jax.lax.dynamic_slice(a, (start,), (CHUNK,)) for a in flat))
+        return jax.lax.dynamic_update_slice(out, part, (start,))
+
+    out = jax.lax.fori_loop(0, -(-size // CHUNK), step, jnp.zeros(size, kind.dtype))
+    return out.reshape(shape)
 
 
 def _traced(*values) -> bool:
@@ -117,8 +138,7 @@ class Atlas(contents.SweepContents):
         """
         sweeps = read_sweeps(path, group)
         metas = tuple(m for m, _ in sweeps.values())
-        data = tuple(d._replace(rows=d.rows.T) for _, d in sweeps.values())  # node-major
-        data = tuple(jax.tree.map(jnp.asarray, d) for d in data)
+        data = tuple(jax.tree.map(jnp.asarray, d) for _, d in sweeps.values())
         return cls(metas=metas, data=data, group=group, path=str(path))
 
     @property
@@ -148,7 +168,7 @@ class Atlas(contents.SweepContents):
         (> 0 inside; −inf where no column is stable; NaN where UNDECIDED or INVALID).
         """
         cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
-        return Classification(*self._answer(beta_r, r, cond, group, out_of_range)[:2])
+        return Classification(*self._answer(beta_r, r, cond, group, out_of_range, False)[:2])
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None,
                load_shift=None, group: str | None = None,
@@ -158,9 +178,9 @@ class Atlas(contents.SweepContents):
         **Returns:** `Assessment(label, margin, undecided)` (`undecided`: NaN where INVALID).
         """
         cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
-        return Assessment(*self._answer(beta_r, r, cond, group, out_of_range))
+        return Assessment(*self._answer(beta_r, r, cond, group, out_of_range, True))
 
-    def _answer(self, beta_r, r, cond: dict, group, out_of_range: str) -> tuple:
+    def _answer(self, beta_r, r, cond: dict, group, out_of_range: str, undecided: bool) -> tuple:
         interp.check_arguments(beta_r, r, cond)
         metas = dict(zip(self._index, self.metas))
         traced = _traced(beta_r, r, *cond.values())
@@ -173,7 +193,7 @@ class Atlas(contents.SweepContents):
                                  _as_numpy(cond), name)
         k = self._index[name]
         label, margin, undecided, ok = _evaluate(self.metas[k], self.data[k], beta_r, r, cond,
-                                                 out_of_range)
+                                                 out_of_range, undecided)
         if out_of_range == "error":
             if traced:
                 margin = eqx.error_if(margin, jnp.logical_not(ok),

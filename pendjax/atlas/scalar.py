@@ -99,7 +99,7 @@ class ScalarSweep:
     def _blend(self, index: int, ts: list, strides: tuple) -> list:
         """The fields at the query: the rows of the d+1 simplex vertices (step 2 of `interp`:
         fractions sorted descending, each vertex one step further along the next axis),
-        weighted and summed in vertex order, as `interp.blend_columns` does."""
+        weighted and summed in vertex order, as `interp`'s blend does."""
         rows = self._rows
         if len(ts) == 2:  # one varying axis: three vertices summed in one pass
             k, j = (0, 1) if ts[0] >= ts[1] else (1, 0)
