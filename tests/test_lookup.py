@@ -189,7 +189,7 @@ def test_scalar_path_equals_array_path_on_nodes_ties_and_edges(synthetic_lookup,
     """The scalar path (`pendjax.atlas.scalar`) against the numpy path, query by query, on an
     atlas of random intervals: on nodes, cell midpoints (fractions that tie across axes), axis
     ends within and beyond the tolerance, outside the axes, NaN and ±inf, in every
-    `out_of_range` mode, on every sweep."""
+    `out_of_range` mode, on every sweep, named or chosen by coverage."""
     atlas = synthetic_lookup
     name = data.draw(st.sampled_from(atlas.groups))
     meta = atlas.metas[name]
@@ -211,10 +211,11 @@ def test_scalar_path_equals_array_path_on_nodes_ties_and_edges(synthetic_lookup,
         outlier = data.draw(st.sampled_from(sorted(q)))
         q[outlier] = data.draw(st.sampled_from([q[outlier] + 10.0, math.nan, math.inf, -math.inf]))
     mode = data.draw(st.sampled_from(["error", "clip", "nan"]))
+    group = data.draw(st.sampled_from([name, None]))  # None: the sweep chosen by coverage
 
     def answer(**query):
         try:
-            return atlas.assess(**query, group=name, out_of_range=mode)
+            return atlas.assess(**query, group=group, out_of_range=mode)
         except (OutOfRange, ValueError) as err:
             return type(err)
 

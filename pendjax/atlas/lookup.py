@@ -70,6 +70,7 @@ class Lookup(contents.SweepContents):
         self.metas = {k: m for k, (m, _) in sweeps.items()}
         self._data = {k: d for k, (_, d) in sweeps.items()}
         self._scalar: dict[str, scalar.ScalarSweep] = {}
+        self._order = sorted(self.metas, key=lambda k: len(self.metas[k].dims))
         self.group = group
 
     @classmethod
@@ -120,12 +121,13 @@ class Lookup(contents.SweepContents):
             interp.check_arguments(beta_r, r, cond)
             name = interp.choose(interp.NUMPY, self.metas, beta_r, r, cond, group or self.group)
             return _batched(self.metas[name], self._data[name], beta_r, r, cond, out_of_range)
-        name = group or self.group
+        name = group or self.group or (next(iter(self.metas)) if len(self.metas) == 1 else None)
         if name is None:
-            name = interp.choose(interp.SCALAR, self.metas, beta_r, r,
-                                 dict(zip(CONDITION_NAMES, values)), None)
-        sweep = self._scalar.get(name) or self._scalar_sweep(name)
-        label, margin, undecided, ok = sweep.answer(beta_r, r, values, out_of_range)
+            sweep, answer = self._first_covering(beta_r, r, values, out_of_range)
+        else:
+            sweep = self._scalar.get(name) or self._scalar_sweep(name)
+            answer = sweep.answer(beta_r, r, values, out_of_range)
+        label, margin, undecided, ok = answer
         if not ok and out_of_range == "error":
             interp.check_inside(sweep.meta, False, beta_r, r, dict(zip(CONDITION_NAMES, values)))
         return label, margin, undecided
@@ -140,6 +142,26 @@ class Lookup(contents.SweepContents):
 
     def _sweep_metas(self):
         return self.metas.values()
+
+    def _first_covering(self, beta_r, r, values: tuple, out_of_range: str) -> tuple:
+        """(sweep, answer) of one query by `interp.choose`'s rule: the first sweep (fewest
+        varying axes, then file order) that takes the arguments and covers the query, else the
+        first that takes them (where `out_of_range` then applies)."""
+        interp.check_out_of_range(out_of_range)
+        first, reasons = None, []
+        for name in self._order:
+            sweep = self._scalar.get(name) or self._scalar_sweep(name)
+            try:
+                covered = sweep.covers(beta_r, r, values)
+            except ValueError as err:  # it varies an axis the query does not give
+                reasons.append(str(err))
+                continue
+            if covered:
+                return sweep, sweep.answer(beta_r, r, values, out_of_range)
+            first = first or sweep
+        if first is None:
+            raise ValueError("no sweep of this atlas takes these arguments: " + "; ".join(reasons))
+        return first, first.answer(beta_r, r, values, out_of_range)
 
     def _scalar_sweep(self, name: str) -> scalar.ScalarSweep:
         interp.check_group(self.metas, name)

@@ -65,36 +65,53 @@ class ScalarSweep:
         `beta_r` (rad), `r` (rad/s), `values`: the five condition arguments in `CONDITION_NAMES`
         order (None: omitted); all given values are Python numbers (the caller checked). `ok` is
         false where a finite query lies outside the sweep's axes (the caller raises there with
-        `out_of_range="error"`).
+        `out_of_range="error"`). Raises `ValueError` where the sweep varies an omitted axis.
         """
         if out_of_range not in _MODES:
             interp.check_out_of_range(out_of_range)
         mask = tuple(map(is_not, values, _OMITTED))
-        dims, checks, strides = self._plans.get(mask) or self._plan(mask)
-        finite = _ISFINITE(beta_r) and _ISFINITE(r)
-        ok = self._b0 <= beta_r <= self._b1 and self._r0 <= r <= self._r1
+        dims, checks, strides = plan = self._plans.get(mask) or self._plan(mask)
+        finite, ok = self._check(plan, beta_r, r, values)
+        if not finite or (not ok and out_of_range == "nan"):
+            return _INVALID, _NAN, _NAN, True
         index, ts = 0, []
-        for position, axis, a0, a1, lo, hi, stride, last in dims:
+        for position, axis, a0, a1, _, _, stride, last in dims:
             x = values[position]
-            finite = finite and _ISFINITE(x)
-            ok = ok and lo <= x <= hi
-            xc = a0 if x < a0 else a1 if x > a1 else x  # NaN stays: the answer is INVALID
+            xc = a0 if x < a0 else a1 if x > a1 else x
             i = bisect_right(axis, xc) - 1
             i = 0 if i < 0 else last if i > last else i
             index += i * stride
             ts.append((xc - axis[i]) / (axis[i + 1] - axis[i]))
-        for position, leader, value, tol in checks:
-            y = values[position]
-            finite = finite and _ISFINITE(y)
-            ok = ok and abs(y - (value if leader is None else values[leader])) <= tol
-        if not finite or (not ok and out_of_range == "nan"):
-            return _INVALID, _NAN, _NAN, True
         axis, a0, a1, last = self._beta
         xc = a0 if beta_r < a0 else a1 if beta_r > a1 else beta_r
         i = bisect_right(axis, xc) - 1
         i = 0 if i < 0 else last if i > last else i
         ts.append((xc - axis[i]) / (axis[i + 1] - axis[i]))
         return (*self._decide(self._blend(index + i, ts, strides), r), ok)
+
+    def covers(self, beta_r, r, values: tuple) -> bool:
+        """Whether one query (arguments as `answer`'s) lies inside the sweep's axes, or has a
+        NaN or infinite value (INVALID in any sweep). Raises `ValueError` where the sweep varies
+        an omitted axis."""
+        mask = tuple(map(is_not, values, _OMITTED))
+        finite, ok = self._check(self._plans.get(mask) or self._plan(mask), beta_r, r, values)
+        return ok or not finite
+
+    def _check(self, plan: tuple, beta_r, r, values: tuple) -> tuple[bool, bool]:
+        """(every value finite, the query inside the sweep's widened axes, fixed and tied
+        values matched within their tolerance)."""
+        dims, checks, _ = plan
+        finite = _ISFINITE(beta_r) and _ISFINITE(r)
+        ok = self._b0 <= beta_r <= self._b1 and self._r0 <= r <= self._r1
+        for position, _, _, _, lo, hi, _, _ in dims:
+            x = values[position]
+            finite = finite and _ISFINITE(x)
+            ok = ok and lo <= x <= hi
+        for position, leader, value, tol in checks:
+            y = values[position]
+            finite = finite and _ISFINITE(y)
+            ok = ok and abs(y - (value if leader is None else values[leader])) <= tol
+        return finite, ok
 
     def _blend(self, index: int, ts: list, strides: tuple) -> list:
         """The fields at the query: the rows of the d+1 simplex vertices (step 2 of `interp`:
