@@ -7,7 +7,9 @@ pool of lanes runs inside one `lax.while_loop`: each iteration advances the live
 steps, writes the labels of the lanes that are decided, hands those lanes the next jobs (ranks by a
 cumulative sum over the finished lanes) and moves the live lanes to the front. Lanes are stepped in
 groups, and only the groups holding a live lane are stepped, so decided points stop costing work
-and a queue running dry (its last, slowest jobs) costs what is left of it, not the whole pool.
+and a queue running dry (its last, slowest jobs) costs what is left of it, not the whole pool:
+once no job is left to hand out and one group holds every live lane, that group is stepped and
+checked alone (the same steps and checks, without the pool's bookkeeping).
 
 Each job also gets a `note`: for a decided job `MARGINAL` when it was decided close to a threshold
 (its certified level, the escape box's edge or the last two checks before the horizon), for an
@@ -194,37 +196,44 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
                    iters=jnp.zeros((), jnp.int32))
     spi = steps_per_iter
 
+    def stepped(b, r, cid):
+        """`steps_per_iter` RK4 steps of the lanes (b, r) under their conditions `cid`."""
+        c = _take(cond, cid)
+        dt = cert.dt[cid]
+
+        def f(z):
+            out = model.rhs(jnp.stack(z, axis=-1), c, math)
+            return out[..., 0], out[..., 1]
+
+        return jax.lax.fori_loop(0, spi, lambda _, z: rk4_step(f, z, dt), (b, r))
+
+    def checked(x, x_prev, cid, job, steps, labels, notes, work):
+        """(done, labels, notes, work) after a check of the lanes now at x: the decided lanes'
+        labels and notes written at their jobs, their steps added to the work."""
+        done, label, note = _decide(cert, cid, x, x_prev, steps, cert.max_steps[cid] * scale, box,
+                                    widths, margin, spi)
+        done = done & (job < n_local)
+        at = jnp.where(done, job, n_local)
+        return (done, labels.at[at].set(label, mode="drop"), notes.at[at].set(note, mode="drop"),
+                work + jnp.sum(jnp.where(done, steps, 0)).astype(jnp.float32))
+
     def body(s: _Lanes) -> _Lanes:
         def advance(g, y):
             """`steps_per_iter` RK4 steps of lane group g."""
             sl = lambda a: jax.lax.dynamic_slice_in_dim(a, g * group, group)
-            cid = sl(s.cid)
-            c = _take(cond, cid)
-            dt = cert.dt[cid]
-
-            def f(z):
-                out = model.rhs(jnp.stack(z, axis=-1), c, math)
-                return out[..., 0], out[..., 1]
-
-            z = jax.lax.fori_loop(0, spi, lambda _, z: rk4_step(f, z, dt), (sl(y[0]), sl(y[1])))
+            z = stepped(sl(y[0]), sl(y[1]), sl(s.cid))
             return tuple(jax.lax.dynamic_update_slice_in_dim(a, u, g * group, 0)
                          for a, u in zip(y, z))
 
         b, r = jax.lax.fori_loop(0, (s.live + group - 1) // group, advance, (s.b, s.r))
         steps = s.steps + spi
-        active = s.job < n_local
-        done, label, note = _decide(cert, s.cid, (b, r), (s.b, s.r), steps,
-                                    cert.max_steps[s.cid] * scale, box, widths, margin, spi)
-        done = done & active
-        at = jnp.where(done, s.job, n_local)
-        labels = s.labels.at[at].set(label, mode="drop")
-        notes = s.notes.at[at].set(note, mode="drop")
-        free = done | ~active
+        done, labels, notes, work = checked((b, r), (s.b, s.r), s.cid, s.job, steps, s.labels,
+                                            s.notes, s.work)
+        free = done | (s.job >= n_local)
         new = s.next + jnp.cumsum(free, dtype=jnp.int32) - 1
         take = free & (new < n_mine)
         job = jnp.where(take, new, jnp.where(free, n_local, s.job))
         cid0, b0, r0 = source(jnp.minimum(new, n_local - 1))
-        work = s.work + jnp.sum(jnp.where(done, steps, 0)).astype(jnp.float32)
         moved = (jnp.where(take, b0, b), jnp.where(take, r0, r), jnp.where(take, cid0, s.cid),
                  job, jnp.where(take, 0, steps))
         # live lanes to the front (in order), so the groups stepped next are the first ones
@@ -237,8 +246,29 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
                       notes=notes, next=jnp.minimum(s.next + jnp.sum(free, dtype=jnp.int32), n_mine),
                       work=work, iters=s.iters + 1)
 
-    out = jax.lax.while_loop(lambda s: s.live > 0, body, state)
-    return out.labels, out.notes, out.work, out.iters
+    def drain(s: _Lanes):
+        """The last jobs, every one in the first group and none left to hand out: that group
+        alone stepped and checked until they are decided (the steps and checks `body` would do,
+        without its bookkeeping over all the lanes: a queue's slowest jobs, run to the extended
+        horizon, cost what their group costs)."""
+        first = lambda a: a[:group]
+        cid = first(s.cid)
+
+        def go(t):
+            b, r, job, steps, labels, notes, work, iters = t
+            x = stepped(b, r, cid)
+            steps = steps + spi
+            done, labels, notes, work = checked(x, (b, r), cid, job, steps, labels, notes, work)
+            return (*x, jnp.where(done, n_local, job), steps, labels, notes, work, iters + 1)
+
+        t = (first(s.b), first(s.r), first(s.job), first(s.steps), s.labels, s.notes, s.work,
+             s.iters)
+        return jax.lax.while_loop(lambda t: jnp.any(t[2] < n_local), go, t)[4:]
+
+    # the full queue while jobs are left to hand out or more than a group is live, then `drain`
+    out = jax.lax.while_loop(lambda s: (s.live > 0) & ((s.next < n_mine) | (s.live > group)),
+                             body, state)
+    return drain(out)
 
 
 def _sharded(kernel, n_devices: int):
