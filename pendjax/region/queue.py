@@ -145,7 +145,10 @@ def _decide(cert: Certificates, cid, x, x_prev, steps, limit, box, widths, margi
     k = jnp.argmax(inside, axis=-1)
     (b0, b1), (r0, r1) = box
     div = ~((b > b0) & (b < b1) & (r > r0) & (r < r1))  # also true for NaN
-    timeout = steps >= limit
+    # a lane back where it was a check ago would repeat itself up to its horizon (the RK4 map
+    # is autonomous): it is undecided now, as it would be then, with the same note
+    stuck = (b == x_prev[0]) & (r == x_prev[1])
+    timeout = (steps >= limit) | stuck
     label = jnp.where(conv, k, jnp.where(div, _DIVERGED, _UNDECIDED))
     # decided close to a threshold: just inside the certified level, just past the box's edge
     # (NaN: blown up, not close), or in the last two checks before the horizon
