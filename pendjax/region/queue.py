@@ -199,8 +199,11 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
                    iters=jnp.zeros((), jnp.int32))
     spi = steps_per_iter
 
-    def stepped(b, r, cid):
-        """`steps_per_iter` RK4 steps of the lanes (b, r) under their conditions `cid`."""
+    def advance(g, y):
+        """`steps_per_iter` RK4 steps of lane group g of (β_r, r) `y`."""
+        b, r, cids = y
+        sl = lambda a: jax.lax.dynamic_slice_in_dim(a, g * group, group)
+        cid = sl(cids)
         c = _take(cond, cid)
         dt = cert.dt[cid]
 
@@ -208,30 +211,25 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
             out = model.rhs(jnp.stack(z, axis=-1), c, math)
             return out[..., 0], out[..., 1]
 
-        return jax.lax.fori_loop(0, spi, lambda _, z: rk4_step(f, z, dt), (b, r))
+        z = jax.lax.fori_loop(0, spi, lambda _, z: rk4_step(f, z, dt), (sl(b), sl(r)))
+        return (*(jax.lax.dynamic_update_slice_in_dim(a, u, g * group, 0) for a, u in zip((b, r), z)),
+                cids)
 
-    def checked(x, x_prev, cid, job, steps, labels, notes, work):
+    def checked(x, x_prev, cid, job, steps, s: _Lanes):
         """(done, labels, notes, work) after a check of the lanes now at x: the decided lanes'
         labels and notes written at their jobs, their steps added to the work."""
         done, label, note = _decide(cert, cid, x, x_prev, steps, cert.max_steps[cid] * scale, box,
                                     widths, margin, spi)
         done = done & (job < n_local)
         at = jnp.where(done, job, n_local)
-        return (done, labels.at[at].set(label, mode="drop"), notes.at[at].set(note, mode="drop"),
-                work + jnp.sum(jnp.where(done, steps, 0)).astype(jnp.float32))
+        return (done, s.labels.at[at].set(label, mode="drop"), s.notes.at[at].set(note, mode="drop"),
+                s.work + jnp.sum(jnp.where(done, steps, 0)).astype(jnp.float32))
 
-    def body(s: _Lanes) -> _Lanes:
-        def advance(g, y):
-            """`steps_per_iter` RK4 steps of lane group g."""
-            sl = lambda a: jax.lax.dynamic_slice_in_dim(a, g * group, group)
-            z = stepped(sl(y[0]), sl(y[1]), sl(s.cid))
-            return tuple(jax.lax.dynamic_update_slice_in_dim(a, u, g * group, 0)
-                         for a, u in zip(y, z))
-
-        b, r = jax.lax.fori_loop(0, (s.live + group - 1) // group, advance, (s.b, s.r))
+    def pool(s: _Lanes, b, r) -> _Lanes:
+        """The check of every lane: decided lanes take the next jobs, live lanes move to the
+        front (in order), so the groups stepped next are the first ones."""
         steps = s.steps + spi
-        done, labels, notes, work = checked((b, r), (s.b, s.r), s.cid, s.job, steps, s.labels,
-                                            s.notes, s.work)
+        done, labels, notes, work = checked((b, r), (s.b, s.r), s.cid, s.job, steps, s)
         free = done | (s.job >= n_local)
         new = s.next + jnp.cumsum(free, dtype=jnp.int32) - 1
         take = free & (new < n_mine)
@@ -239,7 +237,6 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
         cid0, b0, r0 = source(jnp.minimum(new, n_local - 1))
         moved = (jnp.where(take, b0, b), jnp.where(take, r0, r), jnp.where(take, cid0, s.cid),
                  job, jnp.where(take, 0, steps))
-        # live lanes to the front (in order), so the groups stepped next are the first ones
         keep = job < n_local
         live = jnp.sum(keep, dtype=jnp.int32)
         pos = jnp.where(keep, jnp.cumsum(keep, dtype=jnp.int32) - 1,
@@ -249,29 +246,27 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
                       notes=notes, next=jnp.minimum(s.next + jnp.sum(free, dtype=jnp.int32), n_mine),
                       work=work, iters=s.iters + 1)
 
-    def drain(s: _Lanes):
-        """The last jobs, every one in the first group and none left to hand out: that group
-        alone stepped and checked until they are decided (the steps and checks `body` would do,
-        without its bookkeeping over all the lanes: a queue's slowest jobs, run to the extended
-        horizon, cost what their group costs)."""
+    def last_group(s: _Lanes, b, r) -> _Lanes:
+        """The check of the first group alone, once it holds every live lane and no job is left
+        to hand out: the same checks as `pool`, without its bookkeeping over all the lanes (a
+        queue's slowest jobs, run to the extended horizon, cost what their group costs)."""
         first = lambda a: a[:group]
-        cid = first(s.cid)
+        put = lambda a, v: a.at[:group].set(v)
+        steps = first(s.steps) + spi
+        done, labels, notes, work = checked((first(b), first(r)), (first(s.b), first(s.r)),
+                                            first(s.cid), first(s.job), steps, s)
+        job = jnp.where(done, n_local, first(s.job))
+        return _Lanes(b=b, r=r, cid=s.cid, job=put(s.job, job), steps=put(s.steps, steps),
+                      live=jnp.sum(job < n_local, dtype=jnp.int32), labels=labels, notes=notes,
+                      next=s.next, work=work, iters=s.iters + 1)
 
-        def go(t):
-            b, r, job, steps, labels, notes, work, iters = t
-            x = stepped(b, r, cid)
-            steps = steps + spi
-            done, labels, notes, work = checked(x, (b, r), cid, job, steps, labels, notes, work)
-            return (*x, jnp.where(done, n_local, job), steps, labels, notes, work, iters + 1)
+    def body(s: _Lanes) -> _Lanes:
+        b, r, _ = jax.lax.fori_loop(0, (s.live + group - 1) // group, advance, (s.b, s.r, s.cid))
+        alone = (s.next >= n_mine) & (s.live <= group)
+        return jax.lax.cond(alone, last_group, pool, s, b, r)
 
-        t = (first(s.b), first(s.r), first(s.job), first(s.steps), s.labels, s.notes, s.work,
-             s.iters)
-        return jax.lax.while_loop(lambda t: jnp.any(t[2] < n_local), go, t)[4:]
-
-    # the full queue while jobs are left to hand out or more than a group is live, then `drain`
-    out = jax.lax.while_loop(lambda s: (s.live > 0) & ((s.next < n_mine) | (s.live > group)),
-                             body, state)
-    return drain(out)
+    out = jax.lax.while_loop(lambda s: s.live > 0, body, state)
+    return out.labels, out.notes, out.work, out.iters
 
 
 def _sharded(kernel, n_devices: int):
