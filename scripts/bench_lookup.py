@@ -1,6 +1,6 @@
 """Benchmark of the atlas classifier, all in one run: single-query latency from Python (numpy
-scalar path, JAX path), batched throughput (10^6 queries, numpy on `lookup.THREADS` threads and
-on one, and JAX) and the naive way (h5py reads of the stored labels grid at the nearest node),
+scalar path, JAX path), batched throughput (10^6 queries: numpy by default, and with the opt-in
+`lookup.THREADS = 2`; JAX) and the naive way (h5py reads of the stored labels grid at the nearest node),
 with the ratios, the targets of issue 14 and the machine's load (`uptime`) before and after.
 
     python scripts/bench_lookup.py [--atlas atlas/paper.h5] [--n 1000000] [--repeat 2]
@@ -88,9 +88,9 @@ def bench_sweep(path, lookup: Lookup, atlas: Atlas, name: str, n: int, repeat: i
     out["jax_single_us"] = 1e6 * best(
         lambda: jax.block_until_ready(atlas.classify(**one, group=name)), 300, repeat)
     out["numpy_batch_qps"] = n / best(lambda: lookup.classify(**q, group=name), 1, repeat)
-    threads, lookup_module.THREADS = lookup_module.THREADS, 1
+    threads, lookup_module.THREADS = lookup_module.THREADS, 2
     try:
-        out["numpy_batch_1thread_qps"] = n / best(lambda: lookup.classify(**q, group=name), 1, repeat)
+        out["numpy_batch_2threads_qps"] = n / best(lambda: lookup.classify(**q, group=name), 1, repeat)
     finally:
         lookup_module.THREADS = threads
     jq = {k: jnp.asarray(v) for k, v in q.items()}
@@ -141,8 +141,8 @@ def main(argv=None) -> None:
                   f"{r['numpy_single_cpu_us']:.1f} us; sweep chosen by coverage: "
                   f"{r['numpy_single_auto_us']:.1f} us)   jax {r['jax_single_us']:8.1f} us   "
                   f"naive h5py {r['naive_single_us']:8.1f} us")
-            print(f"  batched       numpy {r['numpy_batch_qps']:10.3g} q/s (one thread "
-                  f"{r['numpy_batch_1thread_qps']:.3g})   jax {r['jax_batch_qps']:10.3g} q/s"
+            print(f"  batched       numpy {r['numpy_batch_qps']:10.3g} q/s (opt-in THREADS = 2: "
+                  f"{r['numpy_batch_2threads_qps']:.3g})   jax {r['jax_batch_qps']:10.3g} q/s"
                   f"   naive h5py {1e6 / r['naive_single_us']:10.3g} q/s")
             print(f"  ratios        naive/numpy single {r['naive_single_us'] / r['numpy_single_us']:.1f}x, "
                   f"naive/jax single {r['naive_single_us'] / r['jax_single_us']:.1f}x, "

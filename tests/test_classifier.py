@@ -18,7 +18,7 @@ from pendjax.atlas.query import Atlas
 from pendjax.cli import main
 from pendjax.atlas.lookup import Label, Lookup
 from pendjax.conventions import Outcome
-from test_lookup import SPEC, random_columns, random_full_queries, surfaces, write_atlas, write_synthetic
+from test_lookup import random_full_queries, surfaces, write_random, write_synthetic
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -58,7 +58,7 @@ def test_jax_and_numpy_paths_agree_on_random_intervals(tmp_path):
     """On an atlas of 0–2 random intervals per column (nonlinear surfaces, UNDECIDED points),
     over every sweep: the same labels, margins to 1e-12 rad/s, the same UNDECIDED shares, for
     a batch larger than a chunk and for a single query."""
-    path = write_atlas(tmp_path / "random.h5", SPEC, random_columns)
+    path = write_random(tmp_path / "random.h5")
     lookup, atlas = Lookup.open(path), Atlas.open(path)
     rng = np.random.default_rng(8)
     for name, meta in lookup.metas.items():

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pendjax.atlas import build as atlas_build
-from pendjax.atlas import store
+from pendjax.atlas import interp, store
 from pendjax.atlas.spec import parse_spec
 from pendjax.atlas import lookup as lookup_module
 from pendjax.atlas.lookup import Label, Lookup, OutOfRange
@@ -177,10 +177,20 @@ def random_columns(c, beta_r, r):
             "labels": labels.astype(np.int8)}
 
 
+RANDOM_SPEC = SPEC + """[sweep.uneven]
+vx = [10.0, 11.0, 11.5, 20.0, 33.0, 40.0]
+"""
+"""SPEC and a sweep on a non-uniform axis (located through `interp.cell_table`)."""
+
+
+def write_random(path) -> pathlib.Path:
+    """An atlas of `random_columns` with the layout of `RANDOM_SPEC`."""
+    return write_atlas(path, RANDOM_SPEC, random_columns)
+
+
 @pytest.fixture(scope="module")
 def synthetic_lookup(tmp_path_factory):
-    return Lookup.open(write_atlas(tmp_path_factory.mktemp("random") / "random.h5", SPEC,
-                                   random_columns))
+    return Lookup.open(write_random(tmp_path_factory.mktemp("random") / "random.h5"))
 
 
 @settings(max_examples=300, deadline=None)
@@ -227,6 +237,25 @@ def test_scalar_path_equals_array_path_on_nodes_ties_and_edges(synthetic_lookup,
     assert isinstance(one.label, Label) and isinstance(one.margin, float)
     assert one.label == batch.label[0]
     np.testing.assert_array_equal([one.margin, one.undecided], [batch.margin[0], batch.undecided[0]])
+
+
+@settings(max_examples=200, deadline=None)
+@given(axis=st.lists(st.floats(-50.0, 50.0), min_size=2, max_size=12, unique=True),
+       fractions=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=40))
+def test_cell_table_locates_exactly_like_bisection(axis, fractions):
+    """The bucket guess of a non-uniform axis gives bisection's cell for nodes, midpoints,
+    points next to nodes and random points."""
+    a = np.sort(np.asarray(axis))
+    if np.min(np.diff(a)) < 1e-9 * (a[-1] - a[0]):
+        return
+    inv, table = interp.cell_table(a)
+    if inv is None:
+        return
+    x = np.concatenate([a, 0.5 * (a[1:] + a[:-1]), np.nextafter(a, -np.inf), np.nextafter(a, np.inf),
+                        a[0] + np.asarray(fractions) * (a[-1] - a[0])])
+    x = np.clip(x, a[0], a[-1])
+    expected = np.clip(np.searchsorted(a, x, side="right") - 1, 0, a.size - 2)
+    np.testing.assert_array_equal(interp.NUMPY.cell(a, x, a[0], inv, table), expected)
 
 
 def test_chunked_batches_equal_one_pass(synthetic, monkeypatch):

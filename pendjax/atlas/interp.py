@@ -16,8 +16,9 @@ version 3 gives each column its envelope [r_lo, r_hi] as the one interval.
 
 **The algorithm** (per query; docs/model.md §5 for the labels):
 1. Each condition axis that varies in the sweep and β_r is located (its cell i with
-   a_i ≤ x < a_{i+1}, exact: bisection, or on a uniform axis a floor guess corrected by
-   comparisons) with the fraction t ∈ [0, 1] inside it.
+   a_i ≤ x < a_{i+1}, exact: a floor guess corrected by comparisons, on a uniform axis
+   directly, on another through a table of buckets half its smallest spacing wide; bisection
+   where that table would be too long) with the fraction t ∈ [0, 1] inside it.
 2. The node rows are interpolated piecewise linearly on the Kuhn triangulation of the cell: with
    the d fractions sorted descending, s_0 ≥ … ≥ s_{d−1} (by a sorting network, elementwise; the
    order of equal fractions does not matter: the vertex between them weighs 0), the simplex
@@ -205,8 +206,9 @@ class SweepMeta:
 
     @functools.cached_property
     def steps(self) -> tuple[float | None, ...]:
-        """1 / spacing of each varying axis where it is uniform (None where not)."""
-        return tuple(_inverse_step(a) for a in self.axes)
+        """Per varying axis, 1 / the width of the buckets of its cell guess: the spacing where it
+        is uniform, else that of `Data.cells`'s table (None: bisection; see `cell_table`)."""
+        return tuple(_inverse_step(a) or cell_table(a)[0] for a in self.axes)
 
     @functools.cached_property
     def beta_step(self) -> float | None:
@@ -227,6 +229,20 @@ def _inverse_step(a) -> float | None:
     return 1.0 / h if np.all(np.abs(d - h) <= 1e-9 * abs(h)) else None
 
 
+def cell_table(a, most: int = 1 << 16) -> tuple[float | None, Any]:
+    """(1/w, table) of a sorted non-uniform axis: w ≤ half its smallest spacing, so that
+    table[b] (the cell holding a_0 + b·w) is within one cell of that of any x in the buckets
+    b ± 1 and the floor guess of `_cell` stays exact after its two comparisons; (None, None)
+    where that would take more than `most` buckets (then bisection)."""
+    a = np.asarray(a, np.float64)
+    span = a[-1] - a[0]
+    buckets = int(np.ceil(2.0 * span / np.min(np.diff(a))))
+    if buckets > most:
+        return None, None
+    edges = a[0] + np.arange(buckets) * (span / buckets)
+    return buckets / span, np.clip(np.searchsorted(a, edges, side="right") - 1, 0, a.size - 2)
+
+
 def _widen(lo: float, hi: float) -> tuple[float, float]:
     t = TOL * max(1.0, abs(lo), abs(hi))
     return lo - t, hi + t
@@ -235,7 +251,8 @@ def _widen(lo: float, hi: float) -> tuple[float, float]:
 class Data(NamedTuple):
     """The arrays of one sweep, in the namespace's own type (numpy or jax arrays).
 
-    `axes` (per varying dim) and `beta_r` are the axis values; `rows` the node rows (see the
+    `axes` (per varying dim) and `beta_r` are the axis values, `cells` per varying dim the
+    bucket → cell table of `cell_table` (None for a uniform axis or bisection); `rows` the node rows (see the
     module docstring), nodes in C order of (varying dims, β_r), in the layout of the namespace's
     `blend`: an array (fields, nodes), field-major, as `load` gives it.
     """
@@ -243,6 +260,7 @@ class Data(NamedTuple):
     axes: tuple
     beta_r: Any
     rows: Any
+    cells: tuple = ()
 
 
 def load(sweep) -> tuple[SweepMeta, Data]:
@@ -271,7 +289,8 @@ def load(sweep) -> tuple[SweepMeta, Data]:
                      strides=strides, fixed=fixed, ties=tuple(sorted(sweep.ties.items())),
                      beta_r=tuple(map(float, beta_r)), r_window=(float(r[0]), float(r[-1])),
                      n_r=int(r.size), intervals=(len(columns) - len(FIELDS)) // 3)
-    return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns))
+    cells = tuple(None if _inverse_step(a) else cell_table(a)[1] for a in axes)
+    return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns), cells=cells)
 
 
 # -- the namespaces --------------------------------------------------------------------------------
@@ -311,14 +330,18 @@ def _sorted_simplex(xp, ts: list, strides: tuple):
     return offsets, weights + [previous]
 
 
-def _cell(xp, axis, xc, a0: float, inv_step):
-    """Cell i with axis[i] <= xc < axis[i+1] (i = n−2 at the last node) of clamped values: on a
-    uniform axis a floor guess corrected by one comparison each way (exact), else bisection."""
+def _cell(xp, axis, xc, a0: float, inv_step, table=None):
+    """Cell i with axis[i] <= xc < axis[i+1] (i = n−2 at the last node) of clamped values: a
+    floor guess (on a uniform axis directly, else through the bucket `table` of `cell_table`)
+    corrected by one comparison each way (exact), or bisection where `inv_step` is None."""
     n = axis.shape[0]
     if inv_step is None:
         return xp.clip(xp.searchsorted(axis, xc, side="right") - 1, 0, n - 2)
     guess = xp.floor((xc - a0) * inv_step)
-    g = xp.clip(xp.where(guess == guess, guess, 0.0).astype(int), 0, n - 2)  # NaN: any cell
+    g = xp.where(guess == guess, guess, 0.0).astype(int)  # NaN: any cell
+    if table is not None:
+        g = xp.take(table, xp.clip(g, 0, table.shape[0] - 1))
+    g = xp.clip(g, 0, n - 2)
     g = g - (xc < xp.take(axis, g))
     return g + ((xc >= xp.take(axis, g + 1)) & (g < n - 2))
 
@@ -435,11 +458,11 @@ def inside(xp, meta: SweepMeta, beta_r, r, cond: dict):
     return _inside(xp, meta, *_floats(xp, beta_r, r, cond, meta))
 
 
-def _locate(xp, axis, lo: float, hi: float, inv_step, x):
+def _locate(xp, axis, lo: float, hi: float, inv_step, x, table=None):
     """(cell index i, fraction t in [0, 1]) of `x` clamped to [lo, hi] on sorted `axis` (NaN: a
     valid cell, t NaN; the caller marks such queries INVALID)."""
     xc = xp.clip(x, lo, hi)
-    i = xp.cell(axis, xc, lo, inv_step)
+    i = xp.cell(axis, xc, lo, inv_step, table)
     a0 = xp.take(axis, i)
     return i, (xc - a0) / (xp.take(axis, i + 1) - a0)
 
@@ -494,8 +517,10 @@ def evaluate(xp, meta: SweepMeta, data: Data, beta_r, r, cond: dict, out_of_rang
         finite = finite & xp.isfinite(x)
     ok = _inside(xp, meta, beta_r, r, xs, checks)
     index, ts = 0, []
-    for a, axis, stride, inv, x in zip(meta.axes, data.axes, meta.strides, meta.steps, xs):
-        i, t = _locate(xp, axis, a[0], a[-1], inv, x)
+    cells = data.cells or (None,) * len(xs)
+    for a, axis, stride, inv, x, table in zip(meta.axes, data.axes, meta.strides, meta.steps, xs,
+                                              cells):
+        i, t = _locate(xp, axis, a[0], a[-1], inv, x, table)
         index = index + i * stride
         ts.append(t)
     ib, tb = _locate(xp, data.beta_r, meta.beta_r[0], meta.beta_r[-1], meta.beta_step, beta_r)

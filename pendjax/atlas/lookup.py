@@ -19,7 +19,6 @@ no numpy arrays), which costs microseconds.
 from __future__ import annotations
 
 import concurrent.futures
-import os
 
 import numpy as np
 
@@ -172,8 +171,10 @@ class Lookup(contents.SweepContents):
 CHUNK = 16384
 """Queries per numpy pass of a large batch (so the temporaries stay in cache: ~1.5x faster)."""
 
-THREADS = min(4, os.cpu_count() or 1)
-"""Threads that share the chunks of a large batch (numpy releases the GIL in its loops)."""
+THREADS = 1
+"""Threads that share the chunks of a large batch (numpy releases the GIL in its loops). One by
+default: on the 2-core benchmark machine two threads were no faster on a one-axis sweep and 20 %
+slower on the 5-axis sweep (its many short numpy calls contend for the GIL); set it higher to try."""
 
 
 def _batched(meta, data, beta_r, r, cond: dict, out_of_range: str) -> tuple:
