@@ -17,21 +17,16 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(PY) scripts/main_job.py --out $(OUT)
 
-## pytest: one worker per core (pytest-xdist; a test file stays on one worker, sharing its
-## fixtures); a test whose worker process crashed (XLA:CPU in jax 0.10.2 segfaulted three times in
-## ~2 000 CI test runs, in cache loading, concurrent and plain compilation) runs once more
-## (pytest-rerunfailures); a test that fails is never rerun
-PYTEST := $(PY) -m pytest -q -n auto --dist loadfile --reruns 1 --only-rerun "worker '\w+' crashed while running"
-
-## test: set up, lint (ruff, the import-linter layer contracts) and run the whole test suite
+## test: set up, lint (ruff, the import-linter layer contracts) and run the whole test suite,
+## one pytest worker per core (pytest-xdist; a test file stays on one worker, sharing its fixtures)
 test: $(STAMP) browser
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports
-	$(PYTEST)
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 ## test-fast: skip the tests marked slow
 test-fast: $(STAMP) browser
-	$(PYTEST) -m "not slow"
+	$(PY) -m pytest -q -n auto --dist loadfile -m "not slow"
 
 ## browser: headless Chromium and its driver for the explorer's browser tests (Debian's packages,
 ## installed as root when missing; without root or apt-get those tests are skipped, saying why)
