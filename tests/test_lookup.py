@@ -180,7 +180,7 @@ def random_columns(c, beta_r, r):
 RANDOM_SPEC = SPEC + """[sweep.uneven]
 vx = [10.0, 11.0, 11.5, 20.0, 33.0, 40.0]
 """
-"""SPEC and a sweep on a non-uniform axis (located through `interp.cell_table`)."""
+"""SPEC and a sweep on a non-uniform axis (located through `interp.cell_guess`'s table)."""
 
 
 def write_random(path) -> pathlib.Path:
@@ -242,14 +242,14 @@ def test_scalar_path_equals_array_path_on_nodes_ties_and_edges(synthetic_lookup,
 @settings(max_examples=200, deadline=None)
 @given(axis=st.lists(st.floats(-50.0, 50.0), min_size=2, max_size=12, unique=True),
        fractions=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=40))
-def test_cell_table_locates_exactly_like_bisection(axis, fractions):
-    """The bucket guess of a non-uniform axis gives bisection's cell for nodes, midpoints,
-    points next to nodes and random points."""
+def test_cell_guess_locates_exactly_like_bisection(axis, fractions):
+    """The cell guess (direct on a uniform axis, through the bucket table on another) gives
+    bisection's cell for nodes, midpoints, points next to nodes and random points."""
     a = np.sort(np.asarray(axis))
     if np.min(np.diff(a)) < 1e-9 * (a[-1] - a[0]):
         return
-    inv, table = interp.cell_table(a)
-    if inv is None:
+    inv, table = interp.cell_guess(a)
+    if inv is None:  # too many buckets: bisection
         return
     x = np.concatenate([a, 0.5 * (a[1:] + a[:-1]), np.nextafter(a, -np.inf), np.nextafter(a, np.inf),
                         a[0] + np.asarray(fractions) * (a[-1] - a[0])])

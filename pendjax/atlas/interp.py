@@ -163,6 +163,8 @@ class SweepMeta:
     - `fixed`: axis → value of the axes with one value; `ties`: follower → leader.
     - `beta_r`: the grid's β_r axis; `r_window`: (lo, hi) of the grid's r axis; `n_r`: its points.
     - `intervals`: K, the stable intervals per node row.
+    - `steps`: per varying axis, 1 / the width of the buckets of its cell guess (its spacing
+      where uniform, else that of its `Data.cells` table; None: bisection), from `cell_guess`.
     """
 
     name: str
@@ -175,6 +177,7 @@ class SweepMeta:
     r_window: tuple[float, float]
     n_r: int
     intervals: int
+    steps: tuple[float | None, ...]
 
     @functools.cached_property
     def limits(self) -> tuple[tuple[float, float], ...]:
@@ -205,12 +208,6 @@ class SweepMeta:
         return v, v
 
     @functools.cached_property
-    def steps(self) -> tuple[float | None, ...]:
-        """Per varying axis, 1 / the width of the buckets of its cell guess: the spacing where it
-        is uniform, else that of `Data.cells`'s table (None: bisection; see `cell_table`)."""
-        return tuple(_inverse_step(a) or cell_table(a)[0] for a in self.axes)
-
-    @functools.cached_property
     def beta_step(self) -> float | None:
         return _inverse_step(self.beta_r)
 
@@ -229,11 +226,15 @@ def _inverse_step(a) -> float | None:
     return 1.0 / h if np.all(np.abs(d - h) <= 1e-9 * abs(h)) else None
 
 
-def cell_table(a, most: int = 1 << 16) -> tuple[float | None, Any]:
-    """(1/w, table) of a sorted non-uniform axis: w ≤ half its smallest spacing, so that
+def cell_guess(a, most: int = 1 << 16) -> tuple[float | None, Any]:
+    """(1/w, table) of the floor guess of `_cell` on a sorted axis: on a uniform axis w is its
+    spacing and there is no table (None); on another w ≤ half its smallest spacing, so that
     table[b] (the cell holding a_0 + b·w) is within one cell of that of any x in the buckets
-    b ± 1 and the floor guess of `_cell` stays exact after its two comparisons; (None, None)
-    where that would take more than `most` buckets (then bisection)."""
+    b ± 1 and the guess stays exact after its two comparisons; (None, None) where that would
+    take more than `most` buckets (then bisection)."""
+    inv = _inverse_step(a)
+    if inv is not None:
+        return inv, None
     a = np.asarray(a, np.float64)
     span = a[-1] - a[0]
     buckets = int(np.ceil(2.0 * span / np.min(np.diff(a))))
@@ -252,7 +253,8 @@ class Data(NamedTuple):
     """The arrays of one sweep, in the namespace's own type (numpy or jax arrays).
 
     `axes` (per varying dim) and `beta_r` are the axis values, `cells` per varying dim the
-    bucket → cell table of `cell_table` (None for a uniform axis or bisection); `rows` the node rows (see the
+    bucket → cell table of `cell_guess` (None for a uniform axis or bisection); `rows` the node
+    rows (see the
     module docstring), nodes in C order of (varying dims, β_r), in the layout of the namespace's
     `blend`: an array (fields, nodes), field-major, as `load` gives it.
     """
@@ -260,7 +262,7 @@ class Data(NamedTuple):
     axes: tuple
     beta_r: Any
     rows: Any
-    cells: tuple = ()
+    cells: tuple
 
 
 def load(sweep) -> tuple[SweepMeta, Data]:
@@ -285,12 +287,14 @@ def load(sweep) -> tuple[SweepMeta, Data]:
         valid = (k < held) & np.isfinite(lo[:, k]) & np.isfinite(hi[:, k])
         columns += [valid.astype(np.float64), np.where(valid, lo[:, k], 0.0),
                     np.where(valid, hi[:, k], 0.0)]
+    guesses = [cell_guess(a) for a in axes]
     meta = SweepMeta(name=sweep.name, dims=dims, axes=tuple(tuple(map(float, a)) for a in axes),
                      strides=strides, fixed=fixed, ties=tuple(sorted(sweep.ties.items())),
                      beta_r=tuple(map(float, beta_r)), r_window=(float(r[0]), float(r[-1])),
-                     n_r=int(r.size), intervals=(len(columns) - len(FIELDS)) // 3)
-    cells = tuple(None if _inverse_step(a) else cell_table(a)[1] for a in axes)
-    return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns), cells=cells)
+                     n_r=int(r.size), intervals=(len(columns) - len(FIELDS)) // 3,
+                     steps=tuple(inv for inv, _ in guesses))
+    return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns),
+                      cells=tuple(table for _, table in guesses))
 
 
 # -- the namespaces --------------------------------------------------------------------------------
@@ -332,7 +336,7 @@ def _sorted_simplex(xp, ts: list, strides: tuple):
 
 def _cell(xp, axis, xc, a0: float, inv_step, table=None):
     """Cell i with axis[i] <= xc < axis[i+1] (i = n−2 at the last node) of clamped values: a
-    floor guess (on a uniform axis directly, else through the bucket `table` of `cell_table`)
+    floor guess (on a uniform axis directly, else through the bucket `table` of `cell_guess`)
     corrected by one comparison each way (exact), or bisection where `inv_step` is None."""
     n = axis.shape[0]
     if inv_step is None:
@@ -517,9 +521,8 @@ def evaluate(xp, meta: SweepMeta, data: Data, beta_r, r, cond: dict, out_of_rang
         finite = finite & xp.isfinite(x)
     ok = _inside(xp, meta, beta_r, r, xs, checks)
     index, ts = 0, []
-    cells = data.cells or (None,) * len(xs)
     for a, axis, stride, inv, x, table in zip(meta.axes, data.axes, meta.strides, meta.steps, xs,
-                                              cells):
+                                              data.cells):
         i, t = _locate(xp, axis, a[0], a[-1], inv, x, table)
         index = index + i * stride
         ts.append(t)
