@@ -20,7 +20,7 @@ import numpy as np
 from .. import _xarray
 from .. import conventions as cv
 from ..conventions import EquilibriumKind, Label
-from . import store
+from . import interp, store
 
 
 def _unit(units: str) -> str:
@@ -131,10 +131,9 @@ def conditions(meta) -> Conditions:
 
 def pick(metas, group: str) -> object:
     """The `SweepMeta` named `group` (a `ValueError` naming the sweeps otherwise)."""
-    for m in metas:
-        if m.name == group:
-            return m
-    raise ValueError(f"no sweep {group!r} in this atlas; it has {', '.join(m.name for m in metas)}")
+    by_name = {m.name: m for m in metas}
+    interp.check_group(by_name, group)
+    return by_name[group]
 
 
 class SweepContents:
