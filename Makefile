@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 
-.PHONY: run test test-fast browser bench notebooks figures clean
+.PHONY: run test test-fast browser maps bench notebooks figures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,13 +19,23 @@ run: $(STAMP)
 
 ## test: set up, lint (ruff, the import-linter layer contracts) and run the whole test suite,
 ## one pytest worker per core (pytest-xdist; a test file stays on one worker, sharing its fixtures)
-test: $(STAMP) browser
+test: $(STAMP) browser maps
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q -n auto --dist loadfile
 
+## maps: a pytest worker maps memory regions by the ten thousand (16 600 after a minute of the
+## region tests); past the kernel's vm.max_map_count (65 530 by default) XLA:CPU's compiler
+## aborts or segfaults late in the suite. Raised to 262 144 as root, else a warning.
+maps:
+	@if [ "$$(cat /proc/sys/vm/max_map_count 2>/dev/null || echo 262144)" -lt 262144 ]; then \
+	  if [ "$$(id -u)" = 0 ] && sysctl -w vm.max_map_count=262144 >/dev/null 2>&1; then :; else \
+	    echo "make: vm.max_map_count is below 262144 (needs root): the suite may crash late in XLA"; \
+	  fi; \
+	fi
+
 ## test-fast: skip the tests marked slow
-test-fast: $(STAMP) browser
+test-fast: $(STAMP) browser maps
 	$(PY) -m pytest -q -n auto --dist loadfile -m "not slow"
 
 ## browser: headless Chromium and its driver for the explorer's browser tests (Debian's packages,
