@@ -81,8 +81,12 @@ def certify(model, cond: Condition, options: RegionOptions) -> Certified:
 def _summarise(labels, notes, how, prepared, options: RegionOptions):
     """`summarise_one` and `label_stats` over a padded batch (B, nβ, nr), 16 conditions at a
     time (memory)."""
-    summary = jax.lax.map(lambda a: summarise_one(*a, options), (labels, prepared), batch_size=16)
-    return summary, label_stats(labels, notes, how)
+
+    def one(a):
+        labels, notes, how, prepared = a
+        return summarise_one(labels, prepared, options), label_stats(labels, notes, how)
+
+    return jax.lax.map(one, (labels, notes, how, prepared), batch_size=16)
 
 
 @jax.jit

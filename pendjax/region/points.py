@@ -6,8 +6,9 @@ DIVERGED, UNDECIDED, or NOT_COMPUTED), the queue's note (`queue.MARGINAL` or an
 brute-force grid, the levels of the refinement, the float64 re-check, the longer horizons — is
 "integrate these points and write their labels", which `integrate` does: the points are selected
 on the device (`select`), integrated by the work queue in calls of a fixed size
-(`queue.run_points`) and written back, and only the number of selected points reaches the host
-(it sets the number of queue calls and the compacted sizes: one sync per pass).
+(`queue.run_points`) and written back, and only counts reach the host (the number of selected
+points, which sets the number of queue calls and the compacted size, and for a large mask first
+the number of its blocks to compact: one or two syncs per pass).
 """
 
 from __future__ import annotations
@@ -65,7 +66,8 @@ def nonzero(mask, size: int):
     return jnp.nonzero(flat, size=size, fill_value=0)[0].astype(jnp.int32), jnp.sum(flat, dtype=jnp.int32)
 
 
-_BLOCK = 256
+_BLOCK = 32
+"""A large mask is compacted through its blocks of this many entries that hold a True one."""
 _DIRECT = 1 << 20
 """Masks of at most this many entries are compacted in one pass over all of them."""
 
@@ -82,31 +84,41 @@ def compact(flat, *, size: int, n_blocks: int, block: int):
     return (first * block + pos % block).astype(jnp.int32)
 
 
+def _padded(mask):
+    """`mask` flat, padded with False to a multiple of `_BLOCK` entries."""
+    flat = mask.reshape(-1)
+    return jnp.pad(flat, (0, -flat.size % _BLOCK))
+
+
 @jax.jit
 def _blocks(mask):
-    """(blocks of `_BLOCK` entries holding a True one, True entries) of a flat-padded mask."""
-    flat = mask.reshape(-1, _BLOCK)
-    return jnp.sum(jnp.any(flat, axis=1), dtype=jnp.int32), jnp.sum(flat, dtype=jnp.int32)
+    """The number of blocks of `_BLOCK` entries of `_padded(mask)` holding a True one."""
+    return jnp.sum(jnp.any(_padded(mask).reshape(-1, _BLOCK), axis=1), dtype=jnp.int32)
 
 
-_compact = jax.jit(functools.partial(compact, block=_BLOCK), static_argnames=("size", "n_blocks"))
+@functools.partial(jax.jit, static_argnames="n_blocks")
+def _compact(mask, *, n_blocks: int):
+    """(points, count): the flat indices of the True entries of `mask`, in order, found through
+    its first `n_blocks` blocks holding one (all of them), and their number (device scalar)."""
+    flat = _padded(mask)
+    points = compact(flat, size=n_blocks * _BLOCK, n_blocks=n_blocks, block=_BLOCK)
+    return points, jnp.sum(points < flat.size, dtype=jnp.int32)
 
 
 def select(mask):
     """(points, count): the flat indices c·nβ·nr + i·nr + j of the True entries of `mask`
     (B, nβ, nr) in order (an int32 array of at least `count` entries), and their number, a host
-    integer (the sync of the pass that integrates them). A large mask is compacted through the
-    blocks of 256 entries holding a True one, into arrays whose sizes are powers of two (a few
+    integer (the pass's syncs). A large mask is compacted through its blocks of `_BLOCK` entries
+    holding a True one (their number is read first, a power of two of them compacted: a few
     compiled variants), so a sparse selection costs a pass over the mask, not a scatter of it."""
     if mask.size <= _DIRECT:
         points, count = nonzero(mask, size=mask.size)
         return points, int(count)
-    flat = mask.reshape(-1)
-    flat = jnp.pad(flat, (0, -flat.size % _BLOCK))
-    n_blocks, count = (int(v) for v in jax.device_get(_blocks(flat)))
-    if count == 0:
+    n_blocks = int(_blocks(mask))
+    if n_blocks == 0:
         return jnp.zeros(1, jnp.int32), 0
-    return _compact(flat, n_blocks=bucket(n_blocks), size=bucket(count)), count
+    points, count = _compact(mask, n_blocks=bucket(n_blocks))
+    return points, int(count)
 
 
 @functools.partial(jax.jit, static_argnums=2)

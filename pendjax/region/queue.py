@@ -7,7 +7,9 @@ pool of lanes runs inside one `lax.while_loop`: each iteration advances the live
 steps, writes the labels of the lanes that are decided, hands those lanes the next jobs (ranks by a
 cumulative sum over the finished lanes) and moves the live lanes to the front. Lanes are stepped in
 groups, and only the groups holding a live lane are stepped, so decided points stop costing work
-and a queue running dry (its last, slowest jobs) costs what is left of it, not the whole pool.
+and a queue running dry (its last, slowest jobs) costs what is left of it, not the whole pool:
+once no job is left to hand out and one group holds every live lane, that group is stepped and
+checked alone (the same steps and checks, without the pool's bookkeeping).
 
 Each job also gets a `note`: for a decided job `MARGINAL` when it was decided close to a threshold
 (its certified level, the escape box's edge or the last two checks before the horizon), for an
@@ -143,7 +145,10 @@ def _decide(cert: Certificates, cid, x, x_prev, steps, limit, box, widths, margi
     k = jnp.argmax(inside, axis=-1)
     (b0, b1), (r0, r1) = box
     div = ~((b > b0) & (b < b1) & (r > r0) & (r < r1))  # also true for NaN
-    timeout = steps >= limit
+    # a lane back where it was a check ago would repeat itself up to its horizon (the RK4 map
+    # is autonomous): it is undecided now, as it would be then, with the same note
+    stuck = (b == x_prev[0]) & (r == x_prev[1])
+    timeout = (steps >= limit) | stuck
     label = jnp.where(conv, k, jnp.where(div, _DIVERGED, _UNDECIDED))
     # decided close to a threshold: just inside the certified level, just past the box's edge
     # (NaN: blown up, not close), or in the last two checks before the horizon
@@ -194,40 +199,44 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
                    iters=jnp.zeros((), jnp.int32))
     spi = steps_per_iter
 
-    def body(s: _Lanes) -> _Lanes:
-        def advance(g, y):
-            """`steps_per_iter` RK4 steps of lane group g."""
-            sl = lambda a: jax.lax.dynamic_slice_in_dim(a, g * group, group)
-            cid = sl(s.cid)
-            c = _take(cond, cid)
-            dt = cert.dt[cid]
+    def advance(g, y):
+        """`steps_per_iter` RK4 steps of lane group g of (β_r, r) `y`."""
+        b, r, cids = y
+        sl = lambda a: jax.lax.dynamic_slice_in_dim(a, g * group, group)
+        cid = sl(cids)
+        c = _take(cond, cid)
+        dt = cert.dt[cid]
 
-            def f(z):
-                out = model.rhs(jnp.stack(z, axis=-1), c, math)
-                return out[..., 0], out[..., 1]
+        def f(z):
+            out = model.rhs(jnp.stack(z, axis=-1), c, math)
+            return out[..., 0], out[..., 1]
 
-            z = jax.lax.fori_loop(0, spi, lambda _, z: rk4_step(f, z, dt), (sl(y[0]), sl(y[1])))
-            return tuple(jax.lax.dynamic_update_slice_in_dim(a, u, g * group, 0)
-                         for a, u in zip(y, z))
+        z = jax.lax.fori_loop(0, spi, lambda _, z: rk4_step(f, z, dt), (sl(b), sl(r)))
+        return (*(jax.lax.dynamic_update_slice_in_dim(a, u, g * group, 0) for a, u in zip((b, r), z)),
+                cids)
 
-        b, r = jax.lax.fori_loop(0, (s.live + group - 1) // group, advance, (s.b, s.r))
+    def checked(x, x_prev, cid, job, steps, s: _Lanes):
+        """(done, labels, notes, work) after a check of the lanes now at x: the decided lanes'
+        labels and notes written at their jobs, their steps added to the work."""
+        done, label, note = _decide(cert, cid, x, x_prev, steps, cert.max_steps[cid] * scale, box,
+                                    widths, margin, spi)
+        done = done & (job < n_local)
+        at = jnp.where(done, job, n_local)
+        return (done, s.labels.at[at].set(label, mode="drop"), s.notes.at[at].set(note, mode="drop"),
+                s.work + jnp.sum(jnp.where(done, steps, 0)).astype(jnp.float32))
+
+    def pool(s: _Lanes, b, r) -> _Lanes:
+        """The check of every lane: decided lanes take the next jobs, live lanes move to the
+        front (in order), so the groups stepped next are the first ones."""
         steps = s.steps + spi
-        active = s.job < n_local
-        done, label, note = _decide(cert, s.cid, (b, r), (s.b, s.r), steps,
-                                    cert.max_steps[s.cid] * scale, box, widths, margin, spi)
-        done = done & active
-        at = jnp.where(done, s.job, n_local)
-        labels = s.labels.at[at].set(label, mode="drop")
-        notes = s.notes.at[at].set(note, mode="drop")
-        free = done | ~active
+        done, labels, notes, work = checked((b, r), (s.b, s.r), s.cid, s.job, steps, s)
+        free = done | (s.job >= n_local)
         new = s.next + jnp.cumsum(free, dtype=jnp.int32) - 1
         take = free & (new < n_mine)
         job = jnp.where(take, new, jnp.where(free, n_local, s.job))
         cid0, b0, r0 = source(jnp.minimum(new, n_local - 1))
-        work = s.work + jnp.sum(jnp.where(done, steps, 0)).astype(jnp.float32)
         moved = (jnp.where(take, b0, b), jnp.where(take, r0, r), jnp.where(take, cid0, s.cid),
                  job, jnp.where(take, 0, steps))
-        # live lanes to the front (in order), so the groups stepped next are the first ones
         keep = job < n_local
         live = jnp.sum(keep, dtype=jnp.int32)
         pos = jnp.where(keep, jnp.cumsum(keep, dtype=jnp.int32) - 1,
@@ -236,6 +245,25 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
         return _Lanes(b=b, r=r, cid=cid, job=job, steps=steps, live=live, labels=labels,
                       notes=notes, next=jnp.minimum(s.next + jnp.sum(free, dtype=jnp.int32), n_mine),
                       work=work, iters=s.iters + 1)
+
+    def last_group(s: _Lanes, b, r) -> _Lanes:
+        """The check of the first group alone, once it holds every live lane and no job is left
+        to hand out: the same checks as `pool`, without its bookkeeping over all the lanes (a
+        queue's slowest jobs, run to the extended horizon, cost what their group costs)."""
+        first = lambda a: a[:group]
+        put = lambda a, v: a.at[:group].set(v)
+        steps = first(s.steps) + spi
+        done, labels, notes, work = checked((first(b), first(r)), (first(s.b), first(s.r)),
+                                            first(s.cid), first(s.job), steps, s)
+        job = jnp.where(done, n_local, first(s.job))
+        return _Lanes(b=b, r=r, cid=s.cid, job=put(s.job, job), steps=put(s.steps, steps),
+                      live=jnp.sum(job < n_local, dtype=jnp.int32), labels=labels, notes=notes,
+                      next=s.next, work=work, iters=s.iters + 1)
+
+    def body(s: _Lanes) -> _Lanes:
+        b, r, _ = jax.lax.fori_loop(0, (s.live + group - 1) // group, advance, (s.b, s.r, s.cid))
+        alone = (s.next >= n_mine) & (s.live <= group)
+        return jax.lax.cond(alone, last_group, pool, s, b, r)
 
     out = jax.lax.while_loop(lambda s: s.live > 0, body, state)
     return out.labels, out.notes, out.work, out.iters

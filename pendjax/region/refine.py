@@ -48,8 +48,10 @@ from ..grid import StateGrid
 from .points import How, LabelGrid, compact, integrate, nonzero
 
 
-_ALL_CELLS = 1 << 16
-"""Levels with at most this many cells enumerate all of them (one compiled variant per level)."""
+_ALL_CELLS, _ALL_POINTS = 1 << 16, 1 << 20
+"""Levels with at most `_ALL_CELLS` cells (over the batch) whose middle lines hold at most
+`_ALL_POINTS` grid points enumerate all their cells (one compiled variant per level); larger ones
+enumerate a power of two ≥ 4 × the open cells of the level above."""
 _CELL_BLOCK = 16
 """Open cells are enumerated through the blocks of this many cells that hold one."""
 
@@ -235,7 +237,8 @@ def descend(model, cond, cert, grid: LabelGrid, seeds, geometry, options, *, sha
         # the open cells of the next level are quarters of these: on a large grid, enumerate at
         # most that many (a power of two, so few variants compile); on a small one, all
         parent, cells = open_, 4 * open_.size
-        cap = cells if cells <= _ALL_CELLS else min(cells, bucket(4 * n_open))
+        every = cells <= _ALL_CELLS and cells * (s - 2) <= _ALL_POINTS
+        cap = cells if every else min(cells, bucket(4 * n_open))
     return _assemble(grid, tuple(closed), tuple(fills), levels=levels[:len(fills)], shape=shape)
 
 

@@ -144,14 +144,25 @@ def column_summary(stable, cross, grid: StateGrid):
     `cross` (..., nβ, nr − 1) holds boundary crossings inside each cell interval of a column (NaN:
     none known, the midpoint is used; (1, nr − 1) for the same in every column), see `Region`.
     """
+    r_lo, r_hi, multi, length = _columns(stable, cross, grid)
+    return r_lo, r_hi, multi, column_area(length, grid)
+
+
+def column_area(length, grid: StateGrid):
+    """Area (rad·rad/s) of the columns' stable lengths (..., nβ), rad/s, by the trapezoidal rule."""
+    db = grid.spacing[0]
+    w = jnp.full(grid.shape[0], db, length.dtype).at[0].set(0.5 * db).at[-1].set(0.5 * db)
+    return jnp.sum(length * w, axis=-1)
+
+
+def _columns(stable, cross, grid: StateGrid):
+    """(r_lo, r_hi, multi_interval, stable length (rad/s)) of each column of stable masks (...,
+    nβ, nr), as `column_summary`."""
     r_axis, rb = _boundaries(cross, grid)
     rj, rj1 = r_axis[:-1], r_axis[1:]
     s0, s1 = stable[..., :-1], stable[..., 1:]
     part = jnp.where(s0 & s1, rj1 - rj, jnp.where(s0, rb - rj, jnp.where(s1, rj1 - rb, 0.0)))
     length = jnp.sum(jnp.where(s0 | s1, part, 0.0), axis=-1)
-    db = grid.spacing[0]
-    w = jnp.full(grid.shape[0], db, cross.dtype).at[0].set(0.5 * db).at[-1].set(0.5 * db)
-    area = jnp.sum(length * w, axis=-1)
     nr = grid.shape[1]
     has = jnp.any(stable, axis=-1)
     first = jnp.argmax(stable, axis=-1)
@@ -162,7 +173,7 @@ def column_summary(stable, cross, grid: StateGrid):
     r_lo = jnp.where(has, jnp.where(first == 0, r_axis[0], pick(rb, first - 1)), nan)
     r_hi = jnp.where(has, jnp.where(last == nr - 1, r_axis[-1], pick(rb, last)), nan)
     runs = stable[..., 0].astype(jnp.int32) + jnp.sum(s1 & ~s0, axis=-1, dtype=jnp.int32)
-    return r_lo, r_hi, runs > 1, area
+    return r_lo, r_hi, runs > 1, length
 
 
 def column_intervals(stable, cross, grid: StateGrid, max_intervals: int):
@@ -194,18 +205,46 @@ def column_intervals(stable, cross, grid: StateGrid, max_intervals: int):
 
 def label_counts(labels):
     """(..., 3) int32 [stable (≥ 0), DIVERGED, UNDECIDED] of label grids (..., nβ, nr)."""
-    count = lambda m: jnp.sum(m, axis=(-2, -1), dtype=jnp.int32)
+    return jnp.sum(_column_counts(labels), axis=-2)
+
+
+def _column_counts(labels):
+    """(..., nβ, 3) int32 `label_counts` of each column of label grids (..., nβ, nr)."""
+    count = lambda m: jnp.sum(m, axis=-1, dtype=jnp.int32)
     return jnp.stack([count(labels >= 0), count(labels == int(Outcome.DIVERGED)),
                       count(labels == int(Outcome.UNDECIDED))], axis=-1)
 
 
+_COLUMNS = 64
+"""β_r columns summarised at a time (`by_columns`)."""
+
+
+def by_columns(fn, *grids):
+    """`fn(*blocks)` over blocks of `_COLUMNS` β_r columns of `grids` (each (nβ, ...)), its
+    outputs (leading axis: the block's columns) put back together (nβ, ...). XLA:CPU gives every
+    intermediate of a whole-grid summary its own buffer (≈ 1.3 GB at 4096²); a block's are a
+    few MB. Every column is computed as it would be alone."""
+    n = grids[0].shape[0]
+    if n <= _COLUMNS:
+        return fn(*grids)
+    k = -(-n // _COLUMNS)
+    pad = lambda a: jnp.pad(a, [(0, k * _COLUMNS - n)] + [(0, 0)] * (a.ndim - 1))
+    blocks = [pad(a).reshape((k, _COLUMNS) + a.shape[1:]) for a in grids]
+    out = jax.lax.map(lambda b: fn(*b), blocks)
+    return jax.tree.map(lambda a: a.reshape((k * _COLUMNS,) + a.shape[2:])[:n], out)
+
+
 def label_stats(labels, notes, how):
-    """(reasons (..., 3), integrated (...,), certified (...,)) of label grids (..., nβ, nr) with
-    the queue's notes and the labeller's `How` codes (see `Region`)."""
-    count = lambda m: jnp.sum(m, axis=(-2, -1), dtype=jnp.int32)
-    undecided = labels == int(Outcome.UNDECIDED)
-    reasons = jnp.stack([count(undecided & (notes == int(r))) for r in UndecidedReason], axis=-1)
-    return reasons, count(how >= int(How.WORKING)), count(how == int(How.CERTIFIED))
+    """(reasons (3,), integrated, certified) of one condition's label grid (nβ, nr) with the
+    queue's notes and the labeller's `How` codes (see `Region`)."""
+
+    def columns(labels, notes, how):
+        count = lambda m: jnp.sum(m, axis=-1, dtype=jnp.int32)
+        undecided = labels == int(Outcome.UNDECIDED)
+        reasons = jnp.stack([count(undecided & (notes == int(r))) for r in UndecidedReason], axis=-1)
+        return reasons, count(how >= int(How.WORKING)), count(how == int(How.CERTIFIED))
+
+    return jax.tree.map(lambda a: jnp.sum(a, axis=0), by_columns(columns, labels, notes, how))
 
 
 def summarise_one(labels, prepared: Prepared, options: RegionOptions) -> Summary:
@@ -220,12 +259,22 @@ def summarise_one(labels, prepared: Prepared, options: RegionOptions) -> Summary
         cross = column_crossings(sep, grid)
         cells = boundary_cells(sep, grid)
         bad = jnp.sum(unexplained_cells(labels, cells) & ~dilate_cells(cells), dtype=jnp.int32)
-    stable = labels >= 0
-    r_lo, r_hi, _, area = column_summary(stable, cross, grid)
-    intervals, n_intervals = column_intervals(stable, cross, grid, options.max_intervals)
+
+    def columns(labels, cross):
+        stable = labels >= 0
+        r_lo, r_hi, _, length = _columns(stable, cross, grid)
+        intervals, n_intervals = column_intervals(stable, cross, grid, options.max_intervals)
+        return stable, r_lo, r_hi, length, intervals, n_intervals, _column_counts(labels)
+
+    if cross.shape[0] == 1:        # the same crossings in every column
+        out = by_columns(lambda labels: columns(labels, cross), labels)
+    else:
+        out = by_columns(columns, labels, cross)
+    stable, r_lo, r_hi, length, intervals, n_intervals, counts = out
     return Summary(stable=stable, r_lo=r_lo, r_hi=r_hi, intervals=intervals,
-                   n_intervals=n_intervals, multi_interval=n_intervals > 1, area=area,
-                   counts=label_counts(labels), unexplained=bad)
+                   n_intervals=n_intervals, multi_interval=n_intervals > 1,
+                   area=column_area(length, grid), counts=jnp.sum(counts, axis=0),
+                   unexplained=bad)
 
 
 def area_one(model, cond, options: RegionOptions, stable) -> jax.Array:
