@@ -4,7 +4,8 @@ A kernel is `kernel(model, cond, options) -> eqx.Module` for ONE condition (scal
 and traceable, so kernels compose under `jit`, `vmap` and `grad`. `batched` owns everything else
 once: validation of the condition against the model, broadcasting the condition's fields, casting
 floats to one dtype, padding the batch to a power of two (so batches of similar size share one
-compiled program), `jit(vmap(kernel))`, and giving the result the condition's batch shape.
+compiled program), `jit(vmap(kernel))` over slices of at most `SLICE` conditions (so memory is
+bounded whatever the batch size), and giving the result the condition's batch shape.
 """
 
 from __future__ import annotations
@@ -48,6 +49,13 @@ def first(tree, n: int):
     return jax.tree.map(lambda a: a[:n], tree)
 
 
+SLICE = 1024
+"""The most conditions one vmapped kernel call holds: a larger (power-of-two) batch runs as a
+`lax.map` over slices of this size. The region kernels hold about 1.5 MB per condition (the
+equilibrium search and the certificates), so an unsliced 32 768-state `classify_states` call asked
+for 48 GB."""
+
+
 def bucket(n: int) -> int:
     """Next power of two ≥ n (so batch sizes share compiled kernels)."""
     return 1 << max(0, int(n - 1).bit_length())
@@ -87,8 +95,17 @@ class Batched:
         self.kernel = kernel
         self.traced = eqx.debug.assert_max_traces(jax.vmap(kernel, in_axes=(None, 0, None)),
                                                   max_traces=None)
-        self.program = jax.jit(self.traced)
+        self.program = jax.jit(self._sliced)
         functools.update_wrapper(self, kernel)
+
+    def _sliced(self, model, flat: Condition, options):
+        """`traced` over the padded batch `flat`, `SLICE` conditions at a time."""
+        n = flat.vx.shape[0]
+        if n <= SLICE or n % SLICE:
+            return self.traced(model, flat, options)
+        split = jax.tree.map(lambda a: a.reshape((n // SLICE, SLICE) + a.shape[1:]), flat)
+        out = jax.lax.map(lambda part: self.traced(model, part, options), split)
+        return jax.tree.map(lambda a: a.reshape((n,) + a.shape[2:]), out)
 
     def __call__(self, model, cond: Condition, options, dtype=None):
         shape, n, model, flat, options = prepare_batch(model, cond, options, dtype)

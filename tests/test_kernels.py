@@ -9,7 +9,8 @@ import pytest
 
 import pendjax as pj
 from pendjax import equilibrium
-from pendjax._batch import flatten_conditions
+from pendjax import _batch
+from pendjax._batch import batched, flatten_conditions
 from pendjax.critical import critical_steering_one
 from pendjax.equilibrium import equilibria_one
 from pendjax.region.prepare import prepare_one
@@ -99,6 +100,29 @@ def test_batches_of_similar_size_share_one_compiled_program():
     pj.equilibria(model, pj.Condition(vx=jnp.array([23.0, 24.0, 25.0, 26.0])))
     pj.equilibria(model, pj.Condition(vx=jnp.array([27.0, 28.0, 29.0])))
     assert eqx.debug.get_num_traces(equilibrium._equilibria.traced) == before
+
+
+def test_a_batch_larger_than_a_slice_runs_slice_by_slice_with_the_same_results(monkeypatch):
+    # a fresh batch function per slice size, so neither reuses the other's compiled program
+    model, opts = model_a(), pj.EquilibriumOptions()
+    cond = pj.Condition(delta=jnp.linspace(-0.03, 0.03, 13), vx=jnp.linspace(15.0, 35.0, 13))
+    whole = batched(equilibria_one)(model, cond, opts)               # 13 -> 16 <= SLICE: one vmap
+    padded = _batch.pad_batch(flatten_conditions(cond)[1], 16)
+
+    def slice_loops(fn):  # top-level scans over 16 / 4 = 4 slices
+        eqns = jax.make_jaxpr(fn._sliced)(model, padded, opts).jaxpr.eqns
+        return [e for e in eqns if e.primitive.name == "scan" and e.params["length"] == 4]
+
+    assert not slice_loops(batched(equilibria_one))
+    monkeypatch.setattr(_batch, "SLICE", 4)
+    sliced_fn = batched(equilibria_one)
+    sliced = sliced_fn(model, cond, opts)                             # 16 = 4 slices of 4
+    assert len(slice_loops(sliced_fn)) == 1
+    assert sliced.points.shape == whole.points.shape == (13, *whole.points.shape[1:])
+    np.testing.assert_array_equal(np.asarray(sliced.kind), np.asarray(whole.kind))
+    np.testing.assert_array_equal(np.asarray(sliced.valid), np.asarray(whole.valid))
+    np.testing.assert_allclose(np.asarray(sliced.points), np.asarray(whole.points), rtol=1e-12,
+                               atol=1e-15)
 
 
 def test_batch_wrapper_validates_the_condition_against_the_model():
