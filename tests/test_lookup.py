@@ -196,10 +196,11 @@ def synthetic_lookup(tmp_path_factory):
 @settings(max_examples=300, deadline=None)
 @given(data=st.data())
 def test_scalar_path_equals_array_path_on_nodes_ties_and_edges(synthetic_lookup, data):
-    """The scalar path (`pendjax.atlas.scalar`) against the numpy path, query by query, on an
-    atlas of random intervals: on nodes, cell midpoints (fractions that tie across axes), axis
-    ends within and beyond the tolerance, outside the axes, NaN and ±inf, in every
-    `out_of_range` mode, on every sweep, named or chosen by coverage."""
+    """The scalar path (`pendjax.atlas.scalar`) against the numpy path, query by query (the
+    answer, and the sweep `sweep_for` names), on an atlas of random intervals: on nodes, cell
+    midpoints (fractions that tie across axes), axis ends within and beyond the tolerance,
+    outside the axes, NaN and ±inf, in every `out_of_range` mode, on every sweep, named or
+    chosen by coverage."""
     atlas = synthetic_lookup
     name = data.draw(st.sampled_from(atlas.groups))
     meta = atlas.metas[name]
@@ -229,8 +230,15 @@ def test_scalar_path_equals_array_path_on_nodes_ties_and_edges(synthetic_lookup,
         except (OutOfRange, ValueError) as err:
             return type(err)
 
-    one = answer(**q)
-    batch = answer(**{k: np.array([v]) for k, v in q.items()})
+    def chosen(**query):  # the sweep choice, stated once per path
+        try:
+            return atlas.sweep_for(**query, group=group)
+        except ValueError as err:
+            return type(err)
+
+    as_arrays = {k: np.array([v]) for k, v in q.items()}
+    assert chosen(**q) == chosen(**as_arrays)
+    one, batch = answer(**q), answer(**as_arrays)
     if isinstance(one, type):
         assert one is batch
         return

@@ -76,7 +76,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import operator
 import types
 from typing import Any, NamedTuple
 
@@ -379,11 +378,6 @@ NUMPY = namespace(np, np.take)
 """numpy as the `xp` of `evaluate` (`Data.rows` field-major, as `load` gives it)."""
 
 
-SCALAR = types.SimpleNamespace(isfinite=math.isfinite, abs=abs, logical_not=operator.not_,
-                               asarray=lambda x, dtype=None: float(x))
-"""Python floats as the `xp` of `choose` and `inside` (the sweep choice of a single query; its
-answer is `pendjax.atlas.scalar`'s)."""
-
 
 # -- the algorithm ---------------------------------------------------------------------------------
 
@@ -418,13 +412,18 @@ def resolve(meta: SweepMeta, cond: dict) -> tuple:
 
     Raises `ValueError` for an omitted varying axis, `TypeError` for an unknown one.
     """
+    check_names(cond)
+    get = cond.get
+    checks = _plan(meta, tuple([get(a) is not None for a in CONDITION_NAMES]))
+    return [cond[d] for d in meta.dims], [(cond[name], *rest) for name, *rest in checks]
+
+
+def check_names(cond: dict) -> None:
+    """Raise `TypeError` naming any condition argument that is not a condition axis."""
     if len(cond) > 5 or not cond.keys() <= _AXIS_SET:
         unknown = sorted(set(cond) - _AXIS_SET)
         raise TypeError(f"unknown condition argument(s) {', '.join(unknown)}; "
                         f"expected {', '.join(CONDITION_NAMES)}")
-    get = cond.get
-    checks = _plan(meta, tuple([get(a) is not None for a in CONDITION_NAMES]))
-    return [cond[d] for d in meta.dims], [(cond[name], *rest) for name, *rest in checks]
 
 
 def _inside(xp, meta: SweepMeta, beta_r, r, xs: list, checks: list):
@@ -569,7 +568,8 @@ def outside_message(meta: SweepMeta, beta_r, r, cond: dict) -> str:
 
 
 def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | None) -> str:
-    """The sweep to answer queries (numpy arrays, or Python floats with `SCALAR`) from.
+    """The sweep to answer numpy queries from (a query of Python numbers: `ScalarSweep.covers`,
+    by the same rule).
 
     With `group` given, that one; with one sweep, that one. Otherwise, among the sweeps that can
     take the given arguments (every axis the sweep varies is given), the first in the order (fewest

@@ -120,47 +120,45 @@ class Lookup(contents.SweepContents):
             interp.check_arguments(beta_r, r, cond)
             name = interp.choose(interp.NUMPY, self.metas, beta_r, r, cond, group or self.group)
             return _batched(self.metas[name], self._data[name], beta_r, r, cond, out_of_range)
-        name = group or self.group or (next(iter(self.metas)) if len(self.metas) == 1 else None)
-        if name is None:
-            sweep, answer = self._first_covering(beta_r, r, values, out_of_range)
-        else:
-            sweep = self._scalar.get(name) or self._scalar_sweep(name)
-            answer = sweep.answer(beta_r, r, values, out_of_range)
-        label, margin, undecided, ok = answer
+        sweep = self._scalar_sweep_for(beta_r, r, values, group)
+        label, margin, undecided, ok = sweep.answer(beta_r, r, values, out_of_range)
         if not ok and out_of_range == "error":
             interp.check_inside(sweep.meta, False, beta_r, r, dict(zip(CONDITION_NAMES, values)))
         return label, margin, undecided
 
     def sweep_for(self, beta_r, r, *, group: str | None = None, **cond) -> str:
         """The name of the sweep `classify` would answer these queries from."""
-        one = _is_scalar(beta_r, r, tuple(cond.values()))
-        if not one:
+        if not _is_scalar(beta_r, r, tuple(cond.values())):
             interp.check_arguments(beta_r, r, cond)
-        xp = interp.SCALAR if one else interp.NUMPY
-        return interp.choose(xp, self.metas, beta_r, r, cond, group or self.group)
+            return interp.choose(interp.NUMPY, self.metas, beta_r, r, cond, group or self.group)
+        interp.check_names(cond)
+        values = tuple(cond.get(a) for a in CONDITION_NAMES)
+        return self._scalar_sweep_for(beta_r, r, values, group).meta.name
 
     def _sweep_metas(self):
         return self.metas.values()
 
-    def _first_covering(self, beta_r, r, values: tuple, out_of_range: str) -> tuple:
-        """(sweep, answer) of one query by `interp.choose`'s rule: the first sweep (fewest
-        varying axes, then file order) that takes the arguments and covers the query, else the
-        first that takes them (where `out_of_range` then applies)."""
-        interp.check_out_of_range(out_of_range)
+    def _scalar_sweep_for(self, beta_r, r, values: tuple, group) -> scalar.ScalarSweep:
+        """The sweep of one query of Python numbers (condition `values` in `CONDITION_NAMES`
+        order): `group`, the default one or the only one, else by `interp.choose`'s rule: the
+        first sweep (fewest varying axes, then file order) that takes the arguments and covers
+        the query, else the first that takes them (where `out_of_range` then applies)."""
+        name = group or self.group or (next(iter(self.metas)) if len(self.metas) == 1 else None)
+        if name is not None:
+            return self._scalar.get(name) or self._scalar_sweep(name)
         first, reasons = None, []
         for name in self._order:
             sweep = self._scalar.get(name) or self._scalar_sweep(name)
             try:
-                covered = sweep.covers(beta_r, r, values)
+                if sweep.covers(beta_r, r, values):
+                    return sweep
             except ValueError as err:  # it varies an axis the query does not give
                 reasons.append(str(err))
                 continue
-            if covered:
-                return sweep, sweep.answer(beta_r, r, values, out_of_range)
             first = first or sweep
         if first is None:
             raise ValueError("no sweep of this atlas takes these arguments: " + "; ".join(reasons))
-        return first, first.answer(beta_r, r, values, out_of_range)
+        return first
 
     def _scalar_sweep(self, name: str) -> scalar.ScalarSweep:
         interp.check_group(self.metas, name)
