@@ -128,7 +128,7 @@ def test_display_codes_follow_the_labels_of_model_section_5():
 
 
 def test_display_stride_keeps_both_budgets():
-    assert explore.display_stride(64, 64, 307) == 1  # the default atlas: full resolution
+    assert explore.display_stride(64, 64, 322) == 1  # the default atlas: full resolution
     assert explore.display_stride(256, 256, 1) == 2  # 128² per node
     assert explore.display_stride(128, 128, 1000) == 3  # 2²¹ points in all: 43² each
     assert explore.display_stride(32, 32, 4, max_node_cells=256) == 2

@@ -22,7 +22,7 @@ library. Per shown grid point (β_r[i], r[j]) of a node:
 page at most `MAX_TOTAL_CELLS` (2²¹, 12 MB of map data before Bokeh's gzip) over all nodes of all
 sweeps; above either, every k-th grid point along β_r and r is shown (the smallest k that fits;
 the page says so). The readouts then refer to the shown points, which are stored grid points.
-The default atlas (307 nodes of 64²) is shown in full: 3.4 MB.
+The default atlas (322 nodes of 64²) is shown in full: 3.6 MB.
 
 **Testing hooks.** The page defines `window.pendjaxExplorer` with `digest()` (the map shown for
 the selected sweep: `"<nβ>x<nr>:<FNV-1a 32-bit hex>"` over its display codes — 0 STABLE, 1
