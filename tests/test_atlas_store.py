@@ -266,6 +266,9 @@ def test_cli_info_describes_axes_completeness_and_area_table(fake_atlas, capsys)
     assert "delta (2) 0…0.04 rad" in out and "slip_r (2)" in out
     assert "area [rad^2/s]" in out and "exists" in out and "delta_c [rad]" in out
     assert spec.text.strip().splitlines()[-1] in out
+    assert "nodes shown" not in out  # every row fits
+    assert main(["atlas", "info", str(path), "--rows", "1"]) == 0
+    assert "(1 of the 2 delta nodes shown, spread over the axis; --rows 2 shows all)" in capsys.readouterr().out
 
 
 # -- format version 1 ------------------------------------------------------------------------------

@@ -91,6 +91,9 @@ def _table(s, area, exists, undecided, rows: int) -> list[str]:
                 dc = np.take(delta_c, i, axis=k - ("delta" in s.dims[:k]))
                 row += f" {_fmt(float(np.nanmean(dc))) if np.isfinite(dc).any() else 'nan':>13}"
             out.append(row)
+        if pick.size < values.size:
+            out.append(f"    ({pick.size} of the {values.size} {axis} nodes shown, spread over the axis; "
+                       f"--rows {values.size} shows all)")
         averaged = [s.dims[i] for i in other if s.shape[i] > 1]
         if averaged:
             out.append(f"    (area and delta_c: means over {', '.join(averaged)}; exists: fraction)")
