@@ -96,4 +96,7 @@ def test_default_atlas_uses_the_calibrated_car_and_sweeps_delta_past_delta_c():
         assert np.any(side * outside > 0) and np.any(side * inside > 0)
         assert np.min(np.abs(side * outside[side * outside > 0] - delta_c)) < 0.005
         assert np.min(np.abs(delta_c - side * inside[side * inside > 0])) < 0.005
-    assert all(s.size % spec.numerics.chunk == 0 for s in spec.sweeps if s.name != "full")
+    # chunks are full but for load_shift's 31 nodes (0.015 apart, so that -0.3, -0.15, 0 and
+    # 0.15 stay nodes): one padded slot in the whole build
+    padded = {s.name: -s.size % spec.numerics.chunk for s in spec.sweeps if s.name != "full"}
+    assert padded == {"delta": 0, "vx": 0, "slip": 0, "load_shift": 1}
