@@ -56,6 +56,18 @@ equilibrium search and the certificates), so an unsliced 32 768-state `classify_
 for 48 GB."""
 
 
+def blockwise(fn, tree, size: int):
+    """`fn` over blocks of `size` entries along the leading axis of every leaf of `tree` (one
+    `lax.map` step per block; the last block zero-padded), its outputs put back together and
+    trimmed to the leading size of `tree`."""
+    n = jax.tree.leaves(tree)[0].shape[0]
+    k = -(-n // size)
+    pad = lambda a: jnp.pad(a, [(0, k * size - n)] + [(0, 0)] * (a.ndim - 1))
+    blocks = jax.tree.map(lambda a: pad(a).reshape((k, size) + a.shape[1:]), tree)
+    out = jax.lax.map(fn, blocks)
+    return jax.tree.map(lambda a: a.reshape((k * size,) + a.shape[2:])[:n], out)
+
+
 def bucket(n: int) -> int:
     """Next power of two ≥ n (so batch sizes share compiled kernels)."""
     return 1 << max(0, int(n - 1).bit_length())
@@ -103,9 +115,7 @@ class Batched:
         n = flat.vx.shape[0]
         if n <= SLICE or n % SLICE:
             return self.traced(model, flat, options)
-        split = jax.tree.map(lambda a: a.reshape((n // SLICE, SLICE) + a.shape[1:]), flat)
-        out = jax.lax.map(lambda part: self.traced(model, part, options), split)
-        return jax.tree.map(lambda a: a.reshape((n,) + a.shape[2:]), out)
+        return blockwise(lambda part: self.traced(model, part, options), flat, SLICE)
 
     def __call__(self, model, cond: Condition, options, dtype=None):
         shape, n, model, flat, options = prepare_batch(model, cond, options, dtype)

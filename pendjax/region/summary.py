@@ -13,6 +13,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .._batch import blockwise
 from .._types import Column, GridLabels, Mask, Scalar
 from ..conventions import Outcome, UndecidedReason
 from ..equilibrium import Equilibria
@@ -224,14 +225,9 @@ def by_columns(fn, *grids):
     outputs (leading axis: the block's columns) put back together (nβ, ...). XLA:CPU gives every
     intermediate of a whole-grid summary its own buffer (≈ 1.3 GB at 4096²); a block's are a
     few MB. Every column is computed as it would be alone."""
-    n = grids[0].shape[0]
-    if n <= _COLUMNS:
+    if grids[0].shape[0] <= _COLUMNS:
         return fn(*grids)
-    k = -(-n // _COLUMNS)
-    pad = lambda a: jnp.pad(a, [(0, k * _COLUMNS - n)] + [(0, 0)] * (a.ndim - 1))
-    blocks = [pad(a).reshape((k, _COLUMNS) + a.shape[1:]) for a in grids]
-    out = jax.lax.map(lambda b: fn(*b), blocks)
-    return jax.tree.map(lambda a: a.reshape((k * _COLUMNS,) + a.shape[2:])[:n], out)
+    return blockwise(lambda blocks: fn(*blocks), grids, _COLUMNS)
 
 
 def label_stats(labels, notes, how):
