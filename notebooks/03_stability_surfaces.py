@@ -44,6 +44,7 @@ import pendjax as pj
 from pendjax import gallery
 from pendjax.atlas import build_atlas, is_current, load_spec, open_atlas
 from pendjax.atlas.plot import plot_sweep
+from pendjax.atlas.report import steering_closure
 
 FULL = gallery.full_size()   # PENDJAX_SIZE=reduced (the test suite) runs small sizes
 SPEC = pathlib.Path("../atlas/paper.toml")   # notebooks run from notebooks/
@@ -160,9 +161,7 @@ for row in rows:
 
 # %%
 sweep = atlas["delta"]
-deltas = sweep.axis("delta")
-area_delta = np.asarray(sweep.read("area")).reshape(deltas.size)
-stored_dc = float(np.asarray(sweep.read("delta_c")).flat[0])
+deltas, area_delta, stored_dc, closes = steering_closure(sweep)
 print(f"δ_c at the nominal point (atlas): {np.degrees(stored_dc):.3f}° (paper: ≈ 3.3°)")
 for d, a in zip(deltas, area_delta):
     print(f"  δ = {np.degrees(d):+6.2f}° ({d / stored_dc:+.2f} δ_c): area {a:.4f} rad²/s")
@@ -171,6 +170,7 @@ assert abs(np.degrees(stored_dc) - 3.3) < 0.05
 assert np.all(area_delta[np.abs(deltas) < stored_dc] > 0.5)
 assert np.all(area_delta[np.abs(deltas) > stored_dc] == 0.0)
 assert np.any(np.abs(deltas) > stored_dc) and np.any(np.abs(deltas) < stored_dc)
+assert closes
 r_lo = np.asarray(sweep.read("r_lo")).reshape(deltas.size, -1)
 r_hi = np.asarray(sweep.read("r_hi")).reshape(deltas.size, -1)
 inside = np.nonzero(np.abs(deltas) < stored_dc)[0]

@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 
 import pendjax as pj  # noqa: E402
 from pendjax.atlas.explore import write_explorer  # noqa: E402
+from pendjax.atlas.report import steering_closure  # noqa: E402
 from pendjax.cli import main as cli  # noqa: E402
 
 EVENT_NAMES = {pj.ContinuationEvent.SADDLE_NODE: "saddle-node",
@@ -96,17 +97,13 @@ def fig6a_summary(h5: pathlib.Path) -> None:
     with pj.atlas.open_atlas(h5) as atlas:
         if "delta" not in atlas.sweeps:
             return
-        sweep = atlas["delta"]
-        deltas = sweep.axis("delta")
-        area = np.asarray(sweep.read("area")).reshape(deltas.size)
-        dc = float(np.asarray(sweep.read("delta_c")).flat[0])
+        fig6a = steering_closure(atlas["delta"])
+    dc = fig6a.delta_c
     print(f"\n== Fig. 6(a): delta_c at the nominal point = {np.degrees(dc):.2f} deg ({dc:.4f} rad) ==")
-    for d, a in zip(deltas, area):
+    for d, a in zip(fig6a.delta, fig6a.area):
         print(f"  delta = {np.degrees(d):+6.2f} deg: stable area {a:.4f} rad^2/s")
-    beyond = np.abs(deltas) > dc
-    closes = bool(np.all(area[beyond] == 0) and np.all(area[~beyond] > 0)) if np.isfinite(dc) else False
-    print(f"  the stable region {'closes at' if closes else 'does NOT close at'} +-delta_c: area "
-          f"{'0' if closes else 'not 0'} for |delta| > delta_c")
+    print(f"  the stable region {'closes at' if fig6a.closes else 'does NOT close at'} +-delta_c: "
+          f"area {'0' if fig6a.closes else 'not 0'} for |delta| > delta_c")
 
 
 def main() -> None:

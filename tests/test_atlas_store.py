@@ -19,6 +19,7 @@ from pendjax.atlas import build as atlas_build
 from pendjax.atlas import provenance, store
 from pendjax.atlas.spec import load_spec
 from pendjax.atlas.lookup import Lookup
+from pendjax.atlas.report import steering_closure
 from pendjax.cli import main
 from pendjax.conventions import NO_SLOT, EquilibriumKind
 from test_lookup import random_full_queries, write_synthetic
@@ -349,3 +350,33 @@ def test_newer_format_version_is_refused(tmp_path, fake_atlas):
                        r"\(reads versions 1 to 3\)"):
         store.open_atlas(newer)
 
+
+
+def test_steering_closure_reads_the_delta_sweep_and_judges_the_closure(fake_atlas):
+    """Fig. 6(a)'s reading (the main job and notebook 03): the δ nodes, the areas and δ_c as
+    written; "closes" is true exactly when the area is 0 beyond ±δ_c and positive inside."""
+    path, spec, expected = fake_atlas
+    with store.open_atlas(path) as atlas:
+        got = steering_closure(atlas["delta"])
+        with pytest.raises(ValueError, match="'slip' varies slip_f"):
+            steering_closure(atlas["slip"])
+    np.testing.assert_array_equal(got.delta, spec.sweep("delta").values["delta"])
+    np.testing.assert_array_equal(got.area, expected[("delta", "region")]["area"].reshape(-1))
+    assert got.delta_c == expected[("delta", "critical")]["delta_c"].reshape(-1)[0]
+
+    class Sweep:  # a δ sweep with chosen areas and δ_c
+        name, varying, variables = "delta", ("delta",), ("area", "delta_c")
+
+        def __init__(self, area, dc):
+            self.values = {"area": np.asarray(area, float), "delta_c": np.asarray([dc])}
+
+        def axis(self, name):
+            return np.array([-0.1, -0.02, 0.0, 0.02, 0.1])
+
+        def read(self, name):
+            return self.values[name]
+
+    assert steering_closure(Sweep([0, 1, 2, 1, 0], 0.05)).closes
+    assert not steering_closure(Sweep([0, 1, 2, 1, 0.1], 0.05)).closes     # area beyond δ_c
+    assert not steering_closure(Sweep([0, 0, 2, 1, 0], 0.05)).closes       # none inside
+    assert not steering_closure(Sweep([0, 1, 2, 1, 0], np.nan)).closes     # no δ_c

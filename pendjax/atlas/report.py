@@ -7,6 +7,8 @@ stores with the variable or axis.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 
@@ -98,6 +100,35 @@ def _table(s, area, exists, undecided, rows: int) -> list[str]:
         if averaged:
             out.append(f"    (area and delta_c: means over {', '.join(averaged)}; exists: fraction)")
     return out
+
+
+# -- the paper's Fig. 6(a): the region closes at ±δ_c ---------------------------------------------
+
+
+class SteeringClosure(NamedTuple):
+    """Fig. 6(a) of a sweep that varies δ alone: `delta` its δ nodes (rad), `area` the stable area
+    at each (rad²/s), `delta_c` the critical steering angle at its one (v_x, s_f, s_r, ΔF) (rad;
+    NaN where none was found or the atlas has no δ_c), and `closes`: the area is 0 at every node
+    with |δ| > δ_c and positive at every other node (False where δ_c is NaN)."""
+
+    delta: np.ndarray
+    area: np.ndarray
+    delta_c: float
+    closes: bool
+
+
+def steering_closure(sweep) -> SteeringClosure:
+    """The `SteeringClosure` of a sweep (`SweepData`) whose only varying axis is `delta`."""
+    if sweep.varying != ("delta",):
+        raise ValueError(f"sweep {sweep.name!r} varies {', '.join(sweep.varying) or 'no axis'}; "
+                         f"the closure at ±delta_c needs a sweep that varies delta alone")
+    delta = np.asarray(sweep.axis("delta"), dtype=float)
+    area = np.asarray(sweep.read("area"), dtype=float).reshape(delta.size)
+    dc = float(np.asarray(sweep.read("delta_c")).flat[0]) if "delta_c" in sweep.variables \
+        else float("nan")
+    beyond = np.abs(delta) > dc
+    closes = bool(np.isfinite(dc) and np.all(area[beyond] == 0) and np.all(area[~beyond] > 0))
+    return SteeringClosure(delta, area, dc, closes)
 
 
 # -- machine-readable: `pendjax atlas info --json` and `pendjax atlas query --json` ----------------
