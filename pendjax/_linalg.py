@@ -65,11 +65,22 @@ def tolerance(dtype):
     return 0.1 * float(jnp.finfo(dtype).eps) ** 0.5
 
 
+def value_and_jacobian(fun, x):
+    """(fun(x), ∂fun/∂x) from one forward-mode pass: `fun` is traced once, its value being the
+    primal of the pass (the same operations as a separate `fun(x)`)."""
+    J, value = jax.jacfwd(lambda y: _twice(fun(y)), has_aux=True)(x)
+    return value, J
+
+
+def _twice(v):
+    return v, v
+
+
 def newton(fun, x0, iters: int, max_step):
     """Damped Newton iterations x ← x − J⁻¹ f(x), each step clipped component-wise to `max_step`."""
 
     def step(_, x):
-        fx, J = fun(x), jax.jacfwd(fun)(x)
+        fx, J = value_and_jacobian(fun, x)
         dx = solve_small(J, -fx)
         dx = jnp.where(jnp.isfinite(dx), dx, 0.0)
         scale = jnp.max(jnp.abs(dx) / max_step)

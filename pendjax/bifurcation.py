@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._batch import cast_floats
-from ._linalg import kind_of, solve_small, tolerance
+from ._linalg import kind_of, solve_small, tolerance, value_and_jacobian
 from .conventions import EquilibriumKind
 from .critical import _fold_system, _follow, _with_delta
 from .equilibrium import equilibria
@@ -158,7 +158,8 @@ def _refine_folds(model, cond, guesses):
 
     def one(z):
         def step(_, w):
-            return w - solve_small(jax.jacfwd(H)(w), H(w))
+            Hw, J = value_and_jacobian(H, w)
+            return w - solve_small(J, Hw)
 
         w = jax.lax.fori_loop(0, 12, step, z)
         res = H(w)

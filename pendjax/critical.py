@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _display
 from ._batch import batched
-from ._linalg import implicit_root, newton, solve_small, tolerance, trace_det
+from ._linalg import implicit_root, newton, solve_small, tolerance, trace_det, value_and_jacobian
 from .conventions import ContinuationEvent
 from .dynamics import AbstractModel
 from .options import ContinuationOptions
@@ -109,8 +109,7 @@ def _follow(model, cond, side, target, options: ContinuationOptions, start=None,
 
     def linearise(z):
         """(F(z), ∂F/∂z) in one forward-mode pass, F: (β_r, r, δ) → (β̇_r, ṙ)."""
-        A, Fz = jax.jacfwd(lambda y: (F(y), F(y)), has_aux=True)(z)
-        return Fz, A
+        return value_and_jacobian(F, z)
 
     def tangent(A, t_prev):
         """Unit null vector of the 2×3 Jacobian, oriented along t_prev."""
@@ -198,8 +197,8 @@ def _fold_system(model, cond):
 
     def H(z):
         c = _with_delta(cond, z[2])
-        J = jax.jacfwd(lambda x: model.rhs(x, c))(z[:2])
-        return jnp.concatenate([model.rhs(z[:2], c), (J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0])[None]])
+        f, J = value_and_jacobian(lambda x: model.rhs(x, c), z[:2])
+        return jnp.concatenate([f, (J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0])[None]])
 
     return H
 
@@ -219,7 +218,7 @@ def critical_steering_one(model: AbstractModel, cond: Condition,
         # second derivatives are traced once, and that Jacobian (one converged step behind) also
         # serves the trace check and the implicit-function gradient
         w, _, _ = carry
-        Hw, J = Hsg(w), jax.jacfwd(Hsg)(w)
+        Hw, J = value_and_jacobian(Hsg, w)
         return w - solve_small(J, Hw), Hw, J
 
     start = (0.5 * (z_prev + z), jnp.zeros(3, dtype), jnp.zeros((3, 3), dtype))
@@ -253,9 +252,9 @@ def primary_one(model: AbstractModel, cond: Condition,
     guess = z_prev[:2] + jnp.clip(frac, 0.0, 1.0) * (z[:2] - z_prev[:2])
     f_sg = lambda x: sg_model.rhs(x, sg_cond)
     x = newton(f_sg, guess, 8, jnp.array([0.05, 0.15], dtype))
-    J = jax.jacfwd(f_sg)(x)
+    fx, J = value_and_jacobian(f_sg, x)
     tr, det = trace_det(J)
-    stable = (tr < 0) & (det > 0) & (jnp.max(jnp.abs(f_sg(x))) < tolerance(dtype))
+    stable = (tr < 0) & (det > 0) & (jnp.max(jnp.abs(fx)) < tolerance(dtype))
     exists = ((status == _REACHED) | at_zero & (status != _OTHER_EVENT)) & stable
     x = implicit_root(lambda y: model.rhs(y, cond), jnp.where(exists, x, jnp.zeros_like(x)))
     return PrimaryEquilibrium(point=jnp.where(exists, x, jnp.array(jnp.nan, dtype)), exists=exists)

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import _display
 from ._batch import batched
-from ._linalg import eig2, implicit_root, kind_of, tolerance
+from ._linalg import eig2, implicit_root, kind_of, tolerance, value_and_jacobian
 from ._types import Eigenvalues, Kinds, Mask, Points
 from .conventions import EquilibriumKind
 from .dynamics import AbstractModel
@@ -129,12 +129,12 @@ def equilibria_one(model: AbstractModel, cond: Condition,
     step = bs[1] - bs[0]
     near = jnp.all(jnp.isfinite(polished), axis=-1) & (jnp.abs(polished[:, 0] - curve[:, 0]) <= step)
     pts = jnp.where(near[:, None], polished, curve)
-    res = jnp.max(jnp.abs(jax.vmap(fun)(pts)), axis=-1)
+    values, J = jax.vmap(lambda x: value_and_jacobian(fun, x))(pts)
+    res = jnp.max(jnp.abs(values), axis=-1)
     inside = (pts[:, 0] >= b0) & (pts[:, 0] <= b1) & (pts[:, 1] >= r0) & (pts[:, 1] <= r1)
     valid = has & inside & (res < tolerance(dtype)) & jnp.all(jnp.isfinite(pts), axis=-1)
     repeat = jnp.concatenate([jnp.zeros(1, bool), valid[:-1] & (jnp.abs(jnp.diff(pts[:, 0])) < 1e-6 * step)])
     valid = valid & ~repeat
-    J = jax.vmap(lambda x: jax.jacfwd(fun)(x))(pts)
     nan = jnp.array(jnp.nan, dtype)
     return Equilibria(
         points=jnp.where(valid[:, None], pts, nan),

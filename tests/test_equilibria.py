@@ -103,3 +103,23 @@ def test_float32_equilibria_agree_with_float64():
     assert e32.points.dtype == jnp.float32
     np.testing.assert_array_equal(np.asarray(e32.kind), np.asarray(e64.kind))
     np.testing.assert_allclose(np.asarray(e32.points), np.asarray(e64.points), atol=1e-4)
+
+
+def test_value_and_jacobian_traces_the_function_once_and_matches_the_analytic_jacobian():
+    """The solvers' one forward pass (`_linalg.value_and_jacobian`): f(x) and ∂f/∂x of a field
+    known in closed form, with f traced once (the value is the pass's primal)."""
+    from pendjax._linalg import value_and_jacobian
+
+    calls = []
+
+    def f(x):
+        calls.append(1)
+        return jnp.stack([jnp.sin(x[0]) * x[1], jnp.exp(x[1]) - x[0] ** 2, x[0] * x[1] ** 3])
+
+    x = jnp.array([0.3, -0.7])
+    value, J = jax.jit(lambda y: value_and_jacobian(f, y))(x)
+    assert len(calls) == 1
+    a, b = 0.3, -0.7
+    np.testing.assert_allclose(value, [np.sin(a) * b, np.exp(b) - a * a, a * b**3], rtol=1e-15)
+    np.testing.assert_allclose(J, [[np.cos(a) * b, np.sin(a)], [-2 * a, np.exp(b)],
+                                   [b**3, 3 * a * b**2]], rtol=1e-14)
