@@ -103,13 +103,9 @@ def _follow(model, cond, side, target, options: ContinuationOptions, start=None,
     """
     dtype = jnp.result_type(cond.vx)
     tol = tolerance(dtype)
-    F = lambda z: model.rhs(z[:2], _with_delta(cond, z[2]))
+    F = lambda z: model.rhs(z[:2], _with_delta(cond, z[2]))  # (β_r, r, δ) → (β̇_r, ṙ)
     (b0, b1), (r0, r1) = options.window
     max_steps, h_max = options.max_steps, options.h_max
-
-    def linearise(z):
-        """(F(z), ∂F/∂z) in one forward-mode pass, F: (β_r, r, δ) → (β̇_r, ṙ)."""
-        return value_and_jacobian(F, z)
 
     def tangent(A, t_prev):
         """Unit null vector of the 2×3 Jacobian, oriented along t_prev."""
@@ -122,7 +118,7 @@ def _follow(model, cond, side, target, options: ContinuationOptions, start=None,
     x0 = newton(lambda x: F(jnp.concatenate([x, delta0])), guess, 30,
                 jnp.array([0.05, 0.15], dtype))
     z0 = jnp.concatenate([x0, delta0])
-    F0, A0 = linearise(z0)
+    F0, A0 = value_and_jacobian(F, z0)
     tr0, det0 = trace_det(A0[:, :2])
     start_ok = (jnp.max(jnp.abs(F0)) < tol) & ((tr0 < 0) & (det0 > 0) if events else True)
     t0 = tangent(A0, jnp.array([0.0, 0.0, side], dtype))
@@ -142,7 +138,7 @@ def _follow(model, cond, side, target, options: ContinuationOptions, start=None,
             # It carries the linearisation of the iterate it stepped from, so the loop holds the
             # model's derivative code once; the checks below use that next-to-last iterate.
             w, _, _ = carry
-            Fw, A = linearise(w)
+            Fw, A = value_and_jacobian(F, w)
             G = jnp.concatenate([Fw, jnp.dot(t, w - zp)[None]])
             return w - solve_small(jnp.concatenate([A, t[None]]), G), Fw, A
 

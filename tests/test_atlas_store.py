@@ -351,7 +351,6 @@ def test_newer_format_version_is_refused(tmp_path, fake_atlas):
         store.open_atlas(newer)
 
 
-
 def test_steering_closure_reads_the_delta_sweep_and_judges_the_closure(fake_atlas):
     """Fig. 6(a)'s reading (the main job and notebook 03): the δ nodes, the areas and δ_c as
     written; "closes" is true exactly when the area is 0 beyond ±δ_c and positive inside."""
