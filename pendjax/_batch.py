@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from .params import Condition
+from .tracestore import StoredProgram
 
 
 def cast_floats(tree, dtype):
@@ -107,7 +108,7 @@ class Batched:
         self.kernel = kernel
         self.traced = eqx.debug.assert_max_traces(jax.vmap(kernel, in_axes=(None, 0, None)),
                                                   max_traces=None)
-        self.program = jax.jit(self._sliced)
+        self.program = StoredProgram(self._sliced, f"{kernel.__module__}.{kernel.__qualname__}")
         functools.update_wrapper(self, kernel)
 
     def _sliced(self, model, flat: Condition, options):

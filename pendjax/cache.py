@@ -8,6 +8,11 @@ The cache directory, in order of precedence:
 - `JAX_COMPILATION_CACHE_DIR` (JAX's own variable; the test suite sets it to `.jax_cache/`);
 - `$XDG_CACHE_HOME/pendjax/jax`, by default `~/.cache/pendjax/jax` (per user).
 
+Beside the compiled programs, `traces/` in that directory keeps the traced ones
+(`pendjax.tracestore`), so a second run does not trace the Python again either;
+`PENDJAX_TRACE_STORE=off` (or `0`, `none`) keeps the compilation cache and turns only that off.
+Files of earlier pendjax sources are not removed: delete the directory to reclaim the space.
+
 Nothing happens at import: `enable_compilation_cache()` is called by `pendjax atlas build` (the
 CLI's `main`), `scripts/main_job.py` and the benchmarks. `use_host_cores()` gives JAX one CPU
 device per core (the work queue is sharded over local devices), for entry points that start JAX.
@@ -34,10 +39,21 @@ def cache_dir() -> pathlib.Path | None:
     return pathlib.Path(base) / "pendjax" / "jax"
 
 
+def trace_store_dir() -> pathlib.Path | None:
+    """Where `enable_compilation_cache` keeps traced programs (`pendjax.tracestore`):
+    `traces/` in `cache_dir()`; None where the cache is off or `PENDJAX_TRACE_STORE` is one of
+    the `OFF` values."""
+    path = cache_dir()
+    if path is None or os.environ.get("PENDJAX_TRACE_STORE", "on").strip().lower() in OFF:
+        return None
+    return path / "traces"
+
+
 def enable_compilation_cache() -> pathlib.Path | None:
     """Switch JAX's persistent compilation cache on in `cache_dir()` (created if missing),
-    caching every program however fast it compiled. Returns the directory, or None when the
-    environment disables the cache (then nothing is changed)."""
+    caching every program however fast it compiled, and keep traced programs in
+    `trace_store_dir()`. Returns the directory, or None when the environment disables the cache
+    (then nothing is changed)."""
     import jax
 
     path = cache_dir()
@@ -47,6 +63,13 @@ def enable_compilation_cache() -> pathlib.Path | None:
     jax.config.update("jax_compilation_cache_dir", str(path))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    from . import tracestore
+
+    traces = trace_store_dir()
+    if traces is None:
+        tracestore.disable()
+    else:
+        tracestore.enable(traces)
     return path
 
 

@@ -23,6 +23,17 @@ class MathOps(NamedTuple):
     exp: Callable
     sqrt: Callable
 
+    def __repr__(self) -> str:
+        # pendjax's and JAX's functions by name, so that stored traces (pendjax.tracestore) are
+        # found again; any other function prints with its address, so none of its traces is kept
+        return "MathOps(" + ", ".join(f"{k}={_name(f)}" for k, f in zip(self._fields, self)) + ")"
+
+
+def _name(fun) -> str:
+    name = f"{getattr(fun, '__module__', '')}.{getattr(fun, '__qualname__', '<>')}"
+    known = name.startswith(("pendjax.", "jax.")) and "<" not in name
+    return name if known else object.__repr__(fun)
+
 
 EXACT = MathOps(jnp.sin, jnp.cos, jnp.tan, jnp.arctan, jnp.exp, jnp.sqrt)
 """The library (XLA) functions: accurate to the last bit or two of the dtype."""

@@ -20,7 +20,8 @@ Every number is printed with the machine's load average when it was measured.
    multi-interval column, random; and the Fiala car's continuum of equilibria) at
    `--agree-n`², (b) against (a) point for point.
 3. Atlas: `pendjax atlas build atlas/paper.toml` in a fresh process with an empty cache (cold)
-   and again (warm), and the UNDECIDED share of its grid points.
+   and again (warm), and the UNDECIDED share of its grid points; the same two builds with the
+   trace store off (`PENDJAX_TRACE_STORE=off`, the compilation cache alone) as the baseline.
 4. Big: a 10⁴-condition × 256² spec (δ, v_x, slip, ΔF, 10 values each), a sample of its chunks
    timed after compilation and the build extrapolated from it (stated as such).
 5. Memory: the peak resident memory of a fresh process running (b) at each size.
@@ -164,18 +165,24 @@ def agree(n_cond: int, n: int):
 
 
 def atlas():
-    """Cold and warm `pendjax atlas build` of the default spec in fresh processes."""
+    """Cold and warm `pendjax atlas build` of the default spec in fresh processes, each with an
+    empty cache at first: as users run it, then with the trace store off (`PENDJAX_TRACE_STORE=
+    off`: the compilation cache alone, the baseline of `warm_ratio`)."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "PENDJAX_CACHE_DIR": str(pathlib.Path(tmp) / "cache")}
-        env.pop("JAX_COMPILATION_CACHE_DIR", None)
         h5 = pathlib.Path(tmp) / "paper.h5"
-        for run in ("cold", "warm"):
-            lo, t = load(), time.perf_counter()
-            subprocess.run([sys.executable, "-m", "pendjax.cli", "atlas", "build",
-                            str(ROOT / "atlas" / "paper.toml"), "-o", str(h5), "--overwrite", "-q"],
-                           check=True, env=env, cwd=ROOT, capture_output=True)
-            out[f"{run}_s"], out[f"{run}_load"] = time.perf_counter() - t, lo
+        for prefix, traces in (("", "on"), ("no_trace_store_", "off")):
+            env = {**os.environ, "PENDJAX_CACHE_DIR": str(pathlib.Path(tmp) / f"cache-{traces}"),
+                   "PENDJAX_TRACE_STORE": traces}
+            env.pop("JAX_COMPILATION_CACHE_DIR", None)
+            for run in ("cold", "warm"):
+                lo, t = load(), time.perf_counter()
+                subprocess.run([sys.executable, "-m", "pendjax.cli", "atlas", "build",
+                                str(ROOT / "atlas" / "paper.toml"), "-o", str(h5), "--overwrite",
+                                "-q"], check=True, env=env, cwd=ROOT, capture_output=True)
+                out[f"{prefix}{run}_s"], out[f"{prefix}{run}_load"] = time.perf_counter() - t, lo
+        out["cold_ratio"] = out["no_trace_store_cold_s"] / out["cold_s"]
+        out["warm_ratio"] = out["no_trace_store_warm_s"] / out["warm_s"]
         with open_atlas(h5) as f:
             points = undecided = 0
             for name in f.sweeps:

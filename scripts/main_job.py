@@ -7,8 +7,11 @@
    path, prints the build's time and its UNDECIDED grid points with their reasons, `pendjax atlas
    info`, and writes the Fig. 6 surfaces of its four one-axis sweeps as PNG.
 3. Writes the atlas's explorer page (`pendjax atlas explore`): one self-contained HTML file.
-JAX runs with one CPU device per core and the persistent compilation cache on (`pendjax.cache`:
-`PENDJAX_CACHE_DIR` moves or disables it), so a second run compiles nothing.
+
+JAX runs with one CPU device per core and the persistent compilation cache and trace store on
+(`pendjax.cache`: `PENDJAX_CACHE_DIR` moves or disables them), so a second run neither traces nor
+compiles the programs again.
+
 Usage: python scripts/main_job.py [--out out] [--spec atlas/paper.toml]
 """
 

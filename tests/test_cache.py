@@ -6,6 +6,8 @@ import pathlib
 import subprocess
 import sys
 
+import h5py
+import numpy as np
 import pytest
 
 from pendjax import cache
@@ -35,11 +37,32 @@ def test_cache_directory_precedence(monkeypatch, tmp_path):
 def test_second_build_compiles_nothing(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
     env["PENDJAX_CACHE_DIR"] = str(tmp_path / "cache")
-    entries = []
+    entries, traces = [], []
     for run in range(2):
         out = tmp_path / f"tiny{run}.h5"
         subprocess.run([sys.executable, "-m", "pendjax.cli", "atlas", "build", str(TINY), "-o",
                         str(out), "-q"], check=True, env=env, cwd=ROOT, capture_output=True)
         entries.append(sorted(p.name for p in (tmp_path / "cache").iterdir()))
+        traces.append(sorted(p.name for p in (tmp_path / "cache" / "traces").iterdir()))
     assert len(entries[0]) > 10                 # every program of the build was cached
     assert entries[1] == entries[0]             # and the second build added none: it compiled nothing
+    assert len(traces[0]) >= 4                  # the model's programs were stored traced
+    assert traces[1] == traces[0]               # and the second build found them all
+    with h5py.File(tmp_path / "tiny0.h5") as a, h5py.File(tmp_path / "tiny1.h5") as b:
+        names = []
+        a.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
+        assert len(names) > 20
+        for name in names:                      # the stored programs' results: the same bits
+            assert np.array_equal(a[name][()], b[name][()], equal_nan=a[name].dtype.kind in "fc"), name
+
+
+def test_trace_store_follows_the_cache(monkeypatch, tmp_path):
+    monkeypatch.setenv("PENDJAX_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.delenv("PENDJAX_TRACE_STORE", raising=False)
+    assert cache.trace_store_dir() == tmp_path / "cache" / "traces"
+    for off in ("0", "off", "none"):
+        monkeypatch.setenv("PENDJAX_TRACE_STORE", off)
+        assert cache.trace_store_dir() is None
+    monkeypatch.setenv("PENDJAX_TRACE_STORE", "on")
+    monkeypatch.setenv("PENDJAX_CACHE_DIR", "off")
+    assert cache.trace_store_dir() is None      # no cache, no store

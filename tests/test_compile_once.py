@@ -19,7 +19,8 @@ TINY = pathlib.Path(__file__).resolve().parents[1] / "atlas" / "tiny.toml"
 GRID = pj.StateGrid(beta_r=(-0.5, 0.5, 33), r=(-1.5, 1.5, 33))
 SMALL_PROGRAMS = (points.nonzero, points._slice, points._write, refine._level, refine._frame,
                   refine._assemble, recheck.recheck_mask, engine._summarise, engine._seeds)
-"""The label grid's own programs (no model inside): counted by their jit caches."""
+"""The label grid's own programs (no model inside): counted by their jit caches (a
+`tracestore.StoredProgram`'s: its `jitted`; the suite runs with no trace store)."""
 
 
 def compiled():
@@ -27,7 +28,7 @@ def compiled():
     return {"queue": eqx.debug.get_num_traces(queue.chunk_traces),
             "prepare": eqx.debug.get_num_traces(engine._prepare.traced),
             "critical": eqx.debug.get_num_traces(critical._critical.traced),
-            "small": sum(f._cache_size() for f in SMALL_PROGRAMS)}
+            "small": sum(getattr(f, "jitted", f)._cache_size() for f in SMALL_PROGRAMS)}
 
 
 def test_default_path_compiles_once_for_a_sweep_and_for_another_car():

@@ -29,6 +29,7 @@ from ..conventions import EquilibriumKind, Label, Outcome
 from ..grid import StateGrid, Window
 from ..options import RegionOptions
 from ..params import Condition
+from ..tracestore import stored
 from .points import How, LabelGrid, integrate
 from .prepare import Certified, Prepared, certify_one, prepare_one
 from .queue import points_geometry, run_jobs, table_dtype
@@ -77,7 +78,7 @@ def certify(model, cond: Condition, options: RegionOptions) -> Certified:
     return _certify(model, cond, options.for_prepare(), table_dtype())
 
 
-@jax.jit
+@stored()
 def _summarise(labels, notes, how, prepared, options: RegionOptions):
     """`summarise_one` and `label_stats` over a padded batch (B, nβ, nr), 16 conditions at a
     time (memory)."""

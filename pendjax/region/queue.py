@@ -35,6 +35,7 @@ from ..fastmath import MathOps
 from ..grid import Window, escape_box
 from ..options import RegionOptions
 from ..params import Condition
+from ..tracestore import StoredProgram
 from .certificates import Certificates
 from .integrate import rk4_step
 
@@ -324,7 +325,8 @@ def _chunk_program(model, cond, cert, source, n_jobs, scale, options: RegionOpti
 
 chunk_traces = eqx.debug.assert_max_traces(_chunk_program, max_traces=None)
 """The chunk program as traced (`eqx.debug.get_num_traces(chunk_traces)` counts compilations)."""
-_chunk = jax.jit(chunk_traces, static_argnames=("n_total", "n_devices"))
+_chunk = StoredProgram(chunk_traces, "pendjax.region.queue.chunk",
+                       static_argnames=("n_total", "n_devices"))
 
 
 class QueueStats(eqx.Module):

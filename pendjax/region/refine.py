@@ -45,6 +45,7 @@ import numpy as np
 
 from .._batch import bucket
 from ..grid import StateGrid
+from ..tracestore import stored
 from .points import How, LabelGrid, compact, integrate, nonzero
 
 
@@ -138,7 +139,7 @@ def _split_points(open_, how, s: int, shape, cap: int):
     return p.reshape(-1)[sel].astype(jnp.int32), jnp.sum(flat, dtype=jnp.int32)
 
 
-@functools.partial(jax.jit, static_argnames=("s", "shape", "cap"))
+@stored(static_argnames=("s", "shape", "cap"))
 def _level(labels, how, parent, seeds, *, s: int, shape, cap: int):
     """One level of stride s: (closed, open, fill label, points to integrate, their count, open
     count) of its cells (B, Kβ, Kr); the alive cells are the quarters of the open cells `parent`

@@ -1,0 +1,171 @@
+"""Stored traced programs (pendjax.tracestore): the same results as `jax.jit`, found again without
+tracing, one file per call signature, gradients through them, and files that are bad or keys that
+would not be stable never used."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.sharding import PartitionSpec as P
+
+import pendjax as pj
+from pendjax import tracestore
+from pendjax.fastmath import EXACT, FAST, MathOps
+from pendjax.region import engine, queue, refine
+
+from helpers import model_a
+
+TRACES = []  # one entry per trace of `_poly` (Python runs only while JAX traces)
+
+
+class Poly(eqx.Module):
+    """An output with a static field, as pendjax's result modules have."""
+
+    value: jax.Array
+    slope: jax.Array
+    order: int = eqx.field(static=True)
+
+
+def _poly(x, c, *, order):
+    """Σ_k c_k x^k for k < order (Horner), and its derivative in x."""
+    TRACES.append(order)
+    value, slope = jnp.zeros_like(x), jnp.zeros_like(x)
+    for k in reversed(range(order)):
+        slope = slope * x + value
+        value = value * x + c[k]
+    return Poly(value=value, slope=slope, order=order)
+
+
+@pytest.fixture
+def store(tmp_path):
+    yield tracestore.enable(tmp_path / "traces")
+    tracestore.disable()
+
+
+def _program():
+    return tracestore.StoredProgram(_poly, "tests.poly", static_argnames=("order",))
+
+
+def _files(store):
+    return sorted(p.name for p in store.iterdir() if p.suffix == tracestore.SUFFIX)
+
+
+def test_stored_program_equals_jit_and_is_found_again(store):
+    x, c = jnp.linspace(-2.0, 2.0, 7), jnp.array([1.0, -3.0, 0.5, 2.0])
+    expect = np.polynomial.polynomial.polyval(np.asarray(x), np.asarray(c))   # independent
+    TRACES.clear()
+    out = _program()(x, c, order=4)
+    assert isinstance(out, Poly) and out.order == 4
+    np.testing.assert_allclose(out.value, expect, rtol=1e-14)
+    np.testing.assert_allclose(out.slope, np.polynomial.polynomial.polyval(
+        np.asarray(x), np.polynomial.polynomial.polyder(np.asarray(c))), rtol=1e-13)
+    plain = jax.jit(_poly, static_argnames="order")(x, c, order=4)
+    assert np.array_equal(out.value, plain.value) and np.array_equal(out.slope, plain.slope)
+    assert len(_files(store)) == 1 and TRACES == [4, 4]        # the export and the plain jit
+
+    TRACES.clear()
+    tracestore.enable(store)                                 # read afresh, as a new process does
+    again = _program()(x, c, order=4)
+    assert TRACES == []                                      # loaded, not traced
+    assert np.array_equal(again.value, out.value) and again.order == 4
+
+
+def test_one_file_per_call_signature(store):
+    x, c = jnp.linspace(-1.0, 1.0, 5), jnp.ones(3)
+    p = _program()
+    p(x, c, order=3)
+    p(x, c, order=3)
+    assert len(_files(store)) == 1
+    p(x, c, order=2)                                         # a static argument
+    p(jnp.linspace(-1.0, 1.0, 6), c, order=3)                # a shape
+    p(x.astype(jnp.float32), c.astype(jnp.float32), order=3)  # a dtype
+    p(x, 1.0 + 0.0 * c, order=3)                             # same signature: no new file
+    assert len(_files(store)) == 4
+    with jax.numpy_dtype_promotion("strict"):                # JAX's trace configuration
+        p(x, c, order=3)
+    assert len(_files(store)) == 5
+
+
+def test_gradient_and_vmap_pass_through(store):
+    x, c = jnp.array(0.7), jnp.array([0.3, -1.0, 2.0])
+    p = _program()
+    f = lambda x: p(x, c, order=3).value
+    g = jax.grad(f)(x)
+    h = 1e-6
+    assert g == pytest.approx(float(f(x + h) - f(x - h)) / (2 * h), rel=1e-8)
+    assert g == pytest.approx(float(p(x, c, order=3).slope), rel=1e-14)
+    xs = jnp.linspace(0.0, 1.0, 4)
+    np.testing.assert_array_equal(jax.vmap(f)(xs), p(xs, c, order=3).value)
+
+
+def test_bad_file_is_replaced(store):
+    x, c = jnp.linspace(-1.0, 1.0, 5), jnp.ones(3)
+    expect = _program()(x, c, order=3).value
+    (path,) = (store / name for name in _files(store))
+    path.write_bytes(path.read_bytes()[:100])                # truncated (a torn copy)
+    tracestore.enable(store)
+    TRACES.clear()
+    assert np.array_equal(_program()(x, c, order=3).value, expect)
+    assert TRACES == [3]                                     # traced again
+    tracestore.enable(store)
+    TRACES.clear()
+    _program()(x, c, order=3)
+    assert TRACES == []                                      # and the file is whole again
+
+
+def test_keys_that_differ_per_process_are_not_stored(store):
+    def run(x, math):
+        return math.sin(x)
+
+    p = tracestore.StoredProgram(run, "tests.math", static_argnames=("math",))
+    x = jnp.linspace(0.0, 1.0, 5)
+    own = MathOps(*(lambda v: jnp.sin(v) + 1.0,) * 6)          # prints with its address
+    np.testing.assert_array_equal(p(x, math=own), jnp.sin(x) + 1.0)
+    assert _files(store) == []
+    assert "at 0x" not in repr(EXACT) and "at 0x" not in repr(FAST)
+    p(x, math=EXACT)
+    p(x, math=FAST)
+    assert len(_files(store)) == 2
+
+
+def test_disabled_store_writes_nothing(tmp_path):
+    tracestore.disable()
+    out = _program()(jnp.ones(3), jnp.ones(2), order=2)
+    np.testing.assert_array_equal(out.value, 2.0 * np.ones(3))
+    assert not (tmp_path / "traces").exists()
+
+
+def _replicated_sum(x):
+    mesh = jax.make_mesh((2,), ("d",), devices=jax.local_devices()[:2])
+    per = jax.shard_map(lambda v: (jnp.sum(v) + jax.lax.axis_index("d"))[None], mesh=mesh,
+                        in_specs=P(), out_specs=P("d"), check_vma=False)
+    return per(x)
+
+
+@pytest.mark.skipif(jax.local_device_count() < 2, reason="needs two devices")
+def test_programs_on_several_devices_mix_with_one_device_outputs(store):
+    one = _program()
+    both = tracestore.StoredProgram(_replicated_sum, "tests.both")
+    for _ in range(2):
+        tracestore.enable(store)
+        value = one(jnp.linspace(0.0, 1.0, 4), jnp.ones(2), order=2).value
+        np.testing.assert_allclose(both(value), [6.0, 7.0])   # Σ(1 + x) over 4 points, + device
+    assert len(_files(store)) == 2
+
+
+def test_stable_region_from_stored_programs_equals_plain_jit(store):
+    """The region path's stored programs (batch kernels, work queue, refinement levels,
+    summary) give the same bits as plain `jax.jit` (loaded again: the atlas builds of
+    test_cache)."""
+    cond = pj.Condition(delta=jnp.array([0.0, 0.04]), vx=25.0)
+    grid = pj.StateGrid(beta_r=(-0.4, 0.4, 24), r=(-1.2, 1.2, 24))
+    tracestore.disable()
+    plain = pj.stable_region(model_a(), cond, grid)
+    tracestore.enable(store)
+    stored = pj.stable_region(model_a(), cond, grid)
+    for a, b in zip(jax.tree.leaves(plain), jax.tree.leaves(stored)):
+        assert np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+    names = {name.split("-")[0] for name in _files(store)}
+    assert {engine._prepare.program.name, queue._chunk.name, refine._level.name,
+            engine._summarise.name} <= names
