@@ -100,8 +100,9 @@ class Batched:
 
     Calling it as `f(model, cond, options, dtype=None)` returns the kernel's result for every
     condition of the broadcast batch `cond`, with leading axes `cond.shape`. `f.kernel` is the
-    kernel itself (for composing without the wrapper); `f.program` the compiled batch program,
-    whose traces `eqx.debug.get_num_traces(f.traced)` counts.
+    kernel itself (for composing without the wrapper); `f.program` the compiled batch program
+    (a `tracestore.StoredProgram`: kept traced on disk where a store is enabled), whose traces
+    `eqx.debug.get_num_traces(f.traced)` counts.
     """
 
     def __init__(self, kernel):

@@ -8,8 +8,8 @@ compiled program up: for the default atlas that is about a third of a warm build
 call signature and, in later processes, calls the stored module instead of tracing.
 
 A stored program is found only under a key that holds everything its trace depends on: the
-program's name, the SHA-256 of pendjax's source files, the JAX and jaxlib versions, JAX's
-trace-affecting configuration, the backend and its devices, and the call's pytree structure
+program's name, the SHA-256 of pendjax's source files, the JAX, jaxlib and equinox versions,
+JAX's trace-affecting configuration, the backend and its devices, and the call's pytree structure
 (with every static field) and its leaves' shapes, dtypes and weak types. Calls under a
 transformation (`grad`, `vmap`, an outer `jit`) and calls while no store is enabled are plain
 `jax.jit` calls. Files are written whole to a temporary name and renamed, so a reader never
@@ -82,10 +82,11 @@ def _context() -> tuple:
 
 
 def _environment(context: tuple) -> str:
+    import equinox
     import jaxlib
 
     devices = [(d.platform, d.device_kind) for d in jax.local_devices()]
-    return repr((source_hash(), jax.__version__, jaxlib.__version__, context,
+    return repr((source_hash(), jax.__version__, jaxlib.__version__, equinox.__version__, context,
                  jax.default_backend(), devices))
 
 
@@ -130,11 +131,15 @@ class StoredProgram:
     def __init__(self, fun, name: str, static_argnames: tuple[str, ...] = ()):
         self.fun = fun
         self.name = name
+        self.static_argnames = tuple(static_argnames)
         self.jitted = jax.jit(fun, static_argnames=static_argnames)
         self._calls = {}  # (store, tree, avals, static) → (callable on leaves, output tree)
         _programs.add(self)
 
     def __call__(self, *args, **static):
+        if not set(static) <= set(self.static_argnames):
+            raise TypeError(f"{self.name}: keyword arguments must be static "
+                            f"({', '.join(self.static_argnames) or 'none'}), got {sorted(static)}")
         if _store is None:
             return self.jitted(*args, **static)
         leaves, tree = jax.tree_util.tree_flatten(args)

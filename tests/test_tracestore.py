@@ -129,6 +129,11 @@ def test_keys_that_differ_per_process_are_not_stored(store):
     assert len(_files(store)) == 2
 
 
+def test_dynamic_keywords_are_refused(store):
+    with pytest.raises(TypeError, match="order"):
+        _program()(jnp.ones(3), c=jnp.ones(2), order=2)
+
+
 def test_disabled_store_writes_nothing(tmp_path):
     tracestore.disable()
     out = _program()(jnp.ones(3), jnp.ones(2), order=2)
