@@ -57,11 +57,6 @@ def disable() -> None:
     _store = None
 
 
-def directory() -> pathlib.Path | None:
-    """The enabled store, or None."""
-    return _store
-
-
 @functools.cache
 def source_hash() -> str:
     """SHA-256 over pendjax's Python source files (names and bytes)."""
@@ -133,7 +128,8 @@ class StoredProgram:
         self.name = name
         self.static_argnames = tuple(static_argnames)
         self.jitted = jax.jit(fun, static_argnames=static_argnames)
-        self._calls = {}  # (store, tree, avals, static) → (callable on leaves, output tree)
+        self._calls = {}  # (context, tree, avals, static) → (callable on leaves, output tree);
+        # emptied by `enable`, so it always refers to the enabled store
         _programs.add(self)
 
     def __call__(self, *args, **static):
@@ -147,10 +143,10 @@ class StoredProgram:
             return self.jitted(*args, **static)
         avals = tuple(_aval(leaf) for leaf in leaves)
         static = tuple(sorted(static.items()))
-        key = (_store, _context(), tree, avals, static)
+        key = (_context(), tree, avals, static)
         entry = self._calls.get(key)
         if entry is None:
-            entry = self._calls[key] = self._load(tree, leaves, avals, static, key[1])
+            entry = self._calls[key] = self._load(tree, avals, static, key[0])
         if entry is False:  # this call's program is not stored
             return self.jitted(*args, **dict(static))
         call, out_tree = entry
@@ -172,7 +168,7 @@ class StoredProgram:
         key = hashlib.sha256(text.encode()).hexdigest()
         return _store / f"{self.name}-{key[:40]}{SUFFIX}"
 
-    def _load(self, tree, leaves, avals, static, context):
+    def _load(self, tree, avals, static, context):
         path = self.path(tree, avals, static, context)
         if path is None:
             return False
@@ -181,12 +177,12 @@ class StoredProgram:
             exported = jax.export.deserialize(stored["exported"])
             out_tree = jax.tree_util.tree_structure(stored["skeleton"])
         except Exception:  # missing, partial or from another layout: export afresh
-            exported, out_tree = self._export(tree, leaves, static, path)
+            exported, out_tree = self._export(tree, avals, static, path)
             if exported is None:
                 return False
         return _caller(exported), out_tree
 
-    def _export(self, tree, leaves, static, path):
+    def _export(self, tree, avals, static, path):
         out_trees = []
 
         def flat(*flat_leaves):
@@ -195,8 +191,7 @@ class StoredProgram:
             out_trees.append(out_tree)
             return out_leaves
 
-        specs = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type)
-                 for a in map(jax.api_util.shaped_abstractify, leaves)]
+        specs = [jax.ShapeDtypeStruct(shape, dtype, weak_type=weak) for shape, dtype, weak in avals]
         try:
             exported = jax.export.export(jax.jit(flat))(*specs)
         except Exception as err:  # a program export does not support: trace as plain jit
