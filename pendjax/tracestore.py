@@ -40,11 +40,15 @@ SUFFIX = ".jaxexport"
 
 
 def enable(path) -> pathlib.Path:
-    """Keep traced programs in the directory `path` (created if missing) and read it afresh:
-    programs already loaded in this process are looked up again. Returns the directory."""
+    """Keep traced programs in the directory `path` (created if missing). Enabling the store
+    that is enabled already changes nothing: programs loaded from it stay loaded (a Dask worker
+    enables it before every chunk). Another store, or one enabled after `disable`, is read
+    afresh. Returns the directory."""
     global _store
     path = pathlib.Path(path)
     path.mkdir(parents=True, exist_ok=True)
+    if _store is not None and _store.resolve() == path.resolve():
+        return _store
     _store = path
     for program in list(_programs):
         program._calls.clear()

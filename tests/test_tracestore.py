@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax._src import monitoring
 from jax.sharding import PartitionSpec as P
 
 import pendjax as pj
@@ -65,8 +66,7 @@ def test_stored_program_equals_jit_and_is_found_again(store):
     assert len(_files(store)) == 1 and TRACES == [4, 4]        # the export and the plain jit
 
     TRACES.clear()
-    tracestore.enable(store)                                 # read afresh, as a new process does
-    again = _program()(x, c, order=4)
+    again = _program()(x, c, order=4)                        # a new program reads the file
     assert TRACES == []                                      # loaded, not traced
     assert np.array_equal(again.value, out.value) and again.order == 4
 
@@ -99,16 +99,36 @@ def test_gradient_and_vmap_pass_through(store):
     np.testing.assert_array_equal(jax.vmap(f)(xs), p(xs, c, order=3).value)
 
 
+def test_enabling_the_same_store_again_keeps_loaded_programs(store):
+    program, x, c = _program(), jnp.linspace(-1.0, 1.0, 5), jnp.ones(3)
+    expect = program(x, c, order=3).value
+    compiles = []
+
+    def listener(event, duration, **kwargs):
+        if event.endswith("backend_compile_duration"):
+            compiles.append(duration)
+
+    monitoring.register_event_duration_secs_listener(listener)
+    try:
+        tracestore.enable(store)                             # as a Dask worker does every chunk
+        assert np.array_equal(program(x, c, order=3).value, expect)
+        assert compiles == []                                # the loaded program is called
+        tracestore.disable()
+        tracestore.enable(store)                             # enabled afresh: read again
+        assert np.array_equal(program(x, c, order=3).value, expect)
+        assert len(compiles) == 1
+    finally:
+        monitoring.unregister_event_duration_listener(listener)
+
+
 def test_bad_file_is_replaced(store):
     x, c = jnp.linspace(-1.0, 1.0, 5), jnp.ones(3)
     expect = _program()(x, c, order=3).value
     (path,) = (store / name for name in _files(store))
     path.write_bytes(path.read_bytes()[:100])                # truncated (a torn copy)
-    tracestore.enable(store)
     TRACES.clear()
     assert np.array_equal(_program()(x, c, order=3).value, expect)
     assert TRACES == [3]                                     # traced again
-    tracestore.enable(store)
     TRACES.clear()
     _program()(x, c, order=3)
     assert TRACES == []                                      # and the file is whole again
@@ -152,7 +172,8 @@ def _replicated_sum(x):
 def test_programs_on_several_devices_mix_with_one_device_outputs(store):
     one = _program()
     both = tracestore.StoredProgram(_replicated_sum, "tests.both")
-    for _ in range(2):
+    for _ in range(2):                                       # exported, then read afresh
+        tracestore.disable()
         tracestore.enable(store)
         value = one(jnp.linspace(0.0, 1.0, 4), jnp.ones(2), order=2).value
         np.testing.assert_allclose(both(value), [6.0, 7.0])   # Σ(1 + x) over 4 points, + device
