@@ -39,8 +39,12 @@ def test_default_path_compiles_once_for_a_sweep_and_for_another_car():
     tire = pj.tires.MagicFormula(B=9.0, C=1.8, E=0.9, mu=0.95)
     other = pj.RearSlipModel(vehicle=pj.Vehicle(m=1800.0, Iz=3000.0, lf=1.2, lr=1.6, h=0.6),
                              front=tire, rear=tire)
+    first = compiled()
     pj.stable_region(model_a(), pj.Condition(**base), GRID)
     before = compiled()
+    # one queue program per pass precision (float32 working, float64 re-check), whether the
+    # refinement's point lists arrive on one device or sharded like the queue's outputs
+    assert before["queue"] - first["queue"] <= 2
     for fields in sweep:
         pj.stable_region(model_a(), pj.Condition(**fields), GRID)
     pj.stable_region(other, pj.Condition(**sweep[0]), GRID)

@@ -289,6 +289,16 @@ def _sharded(kernel, n_devices: int):
     return call
 
 
+def _replicated(a, n_devices: int):
+    """`a` on every one of the first `n_devices` local devices. The refinement's point lists
+    come from programs fed by the sharded queue (sharded like its outputs) or not (on one
+    device): `jax.jit` would compile the queue for each of those layouts."""
+    if n_devices == 1:
+        return a
+    mesh = jax.make_mesh((n_devices,), ("d",), devices=jax.local_devices()[:n_devices])
+    return jax.device_put(a, jax.sharding.NamedSharding(mesh, P()))
+
+
 def _interleave(stacked, n_total: int):
     """(D, L) per-device results of jobs g = l·D + d back to job order (first n_total)."""
     return jnp.swapaxes(stacked, 0, 1).reshape(-1)[:n_total]
@@ -399,11 +409,12 @@ def run_points(model, cond: Condition, cert: Certificates, points, n_points: int
     and 0 —, `QueueStats`).
     """
     options = options.for_queue()
+    n_devices = jax.local_device_count()
     origin, spacing, nr, npts, window = geometry
-    src = PointSource(points=points, origin=origin, spacing=spacing, nr=nr, npts=npts, window=window)
+    src = PointSource(points=_replicated(points, n_devices), origin=origin, spacing=spacing,
+                      nr=nr, npts=npts, window=window)
     lab, note, w, it = _chunk(model, cond, cert, src, jnp.int32(n_points), jnp.int32(scale),
-                              options, n_total=options.point_jobs,
-                              n_devices=jax.local_device_count())
+                              options, n_total=options.point_jobs, n_devices=n_devices)
     return lab, note, QueueStats(state_steps=w, iterations=it)
 
 
