@@ -270,12 +270,17 @@ def run_queue(model, cond: Condition, cert: Certificates, source, n_mine, n_loca
     return out.labels, out.notes, out.work, out.iters
 
 
+def _mesh(n_devices: int):
+    """The queue's mesh: axis "d" over the first `n_devices` local devices."""
+    return jax.make_mesh((n_devices,), ("d",), axis_types=(jax.sharding.AxisType.Auto,),
+                         devices=jax.local_devices()[:n_devices])
+
+
 def _sharded(kernel, n_devices: int):
     """Run `kernel(device_index, *replicated)` on each local device; outputs stacked on axis 0."""
     if n_devices == 1:
         return lambda *args: jax.tree.map(lambda a: a[None], kernel(jnp.int32(0), *args))
-    mesh = jax.make_mesh((n_devices,), ("d",), axis_types=(jax.sharding.AxisType.Auto,),
-                         devices=jax.local_devices()[:n_devices])
+    mesh = _mesh(n_devices)
 
     def per_device(*args):
         dev = jax.lax.axis_index("d").astype(jnp.int32)
@@ -295,8 +300,7 @@ def _replicated(a, n_devices: int):
     device): `jax.jit` would compile the queue for each of those layouts."""
     if n_devices == 1:
         return a
-    mesh = jax.make_mesh((n_devices,), ("d",), devices=jax.local_devices()[:n_devices])
-    return jax.device_put(a, jax.sharding.NamedSharding(mesh, P()))
+    return jax.device_put(a, jax.sharding.NamedSharding(_mesh(n_devices), P()))
 
 
 def _interleave(stacked, n_total: int):
