@@ -133,7 +133,7 @@ class StoredProgram:
         self.static_argnames = tuple(static_argnames)
         self.jitted = jax.jit(fun, static_argnames=static_argnames)
         self._calls = {}  # (context, tree, avals, static) → (callable on leaves, output tree);
-        # emptied by `enable`, so it always refers to the enabled store
+        # emptied when `enable` switches stores, so it always refers to the enabled one
         _programs.add(self)
 
     def __call__(self, *args, **static):

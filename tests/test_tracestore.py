@@ -7,7 +7,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax._src import monitoring
 from jax.sharding import PartitionSpec as P
 
 import pendjax as pj
@@ -108,7 +107,7 @@ def test_enabling_the_same_store_again_keeps_loaded_programs(store):
         if event.endswith("backend_compile_duration"):
             compiles.append(duration)
 
-    monitoring.register_event_duration_secs_listener(listener)
+    jax.monitoring.register_event_duration_secs_listener(listener)
     try:
         tracestore.enable(store)                             # as a Dask worker does every chunk
         assert np.array_equal(program(x, c, order=3).value, expect)
@@ -118,7 +117,7 @@ def test_enabling_the_same_store_again_keeps_loaded_programs(store):
         assert np.array_equal(program(x, c, order=3).value, expect)
         assert len(compiles) == 1
     finally:
-        monitoring.unregister_event_duration_listener(listener)
+        jax.monitoring.unregister_event_duration_listener(listener)
 
 
 def test_bad_file_is_replaced(store):
