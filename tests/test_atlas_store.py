@@ -13,6 +13,8 @@ import h5py
 import numpy as np
 import pytest
 import xarray as xr
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import pendjax as pj
 from pendjax.atlas import build as atlas_build
@@ -379,3 +381,25 @@ def test_steering_closure_reads_the_delta_sweep_and_judges_the_closure(fake_atla
     assert not steering_closure(Sweep([0, 1, 2, 1, 0.1], 0.05)).closes     # area beyond δ_c
     assert not steering_closure(Sweep([0, 0, 2, 1, 0], 0.05)).closes       # none inside
     assert not steering_closure(Sweep([0, 1, 2, 1, 0], np.nan)).closes     # no δ_c
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(1, 5), min_size=1, max_size=4), st.data())
+def test_a_chunk_is_written_as_runs_that_cover_exactly_its_entries(shape, data):
+    """`AtlasWriter.write` writes a chunk as runs along the last axis (one hyperslab each):
+    assigning each run's rows puts every entry where element-wise assignment would, nothing else,
+    with as few runs as the entries allow."""
+    size = int(np.prod(shape))
+    flat = np.array(sorted(data.draw(st.sets(st.integers(0, size - 1), min_size=1))))
+    values = np.arange(1, flat.size + 1)[:, None] * np.array([1, -1])   # an entry has 2 numbers
+    idx = np.unravel_index(flat, shape)
+    want = np.zeros((*shape, 2), int)
+    want[idx] = values
+    got = np.zeros_like(want)
+    runs = store._runs(idx)
+    for where, rows in runs:
+        got[where] = values[rows]
+    np.testing.assert_array_equal(got, want)
+    # one run per stretch of consecutive entries within a row of the last axis
+    starts = 1 + np.sum((np.diff(flat) != 1) | (flat[1:] % shape[-1] == 0))
+    assert len(runs) == starts

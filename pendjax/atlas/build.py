@@ -204,11 +204,13 @@ def run_task(bundle: str, task: Task) -> dict[str, np.ndarray]:
 
 
 class LocalExecutor:
-    """Runs the chunks in this process, `threads` at a time, yielding results in order.
+    """Runs the chunks in this process, `threads` at a time, yielding results in order; one more
+    chunk is queued than there are threads, so the next chunk computes while the caller writes
+    the one yielded.
 
-    The default is one: with two, the first region and δ_c chunks compile side by side, but a CI
-    run crashed with SIGSEGV while one thread lowered the δ_c program and the other compiled a
-    region program (JAX 0.10.2, XLA:CPU), so concurrent compilation is opt-in
+    The default is one thread: with two, the first region and δ_c chunks compile side by side,
+    but a CI run crashed with SIGSEGV while one thread lowered the δ_c program and the other
+    compiled a region program (JAX 0.10.2, XLA:CPU), so concurrent compilation is opt-in
     (`LocalExecutor(threads=2)`) until that is understood."""
 
     def __init__(self, threads: int = 1):
@@ -217,16 +219,19 @@ class LocalExecutor:
     def imap(self, bundle: str, tasks: Iterable[Task]) -> Iterator[tuple[Task, dict]]:
         from concurrent.futures import ThreadPoolExecutor
 
-        with ThreadPoolExecutor(self.threads) as pool:
+        pool = ThreadPoolExecutor(self.threads)
+        try:
             running = collections.deque()
             for task in tasks:
                 running.append((task, pool.submit(run_task, bundle, task)))
-                if len(running) >= self.threads:
+                if len(running) > self.threads:
                     done, fut = running.popleft()
                     yield done, fut.result()
             while running:
                 done, fut = running.popleft()
                 yield done, fut.result()
+        finally:  # a caller that stops early does not wait for the queued chunk
+            pool.shutdown(cancel_futures=True)
 
 
 # -- the job ---------------------------------------------------------------------------------------

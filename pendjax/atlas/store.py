@@ -558,14 +558,14 @@ class AtlasWriter(_Closing):
         with _h5write(self.part) as f:
             g = f[group]
             mask = g[JOBS[job]]
-            idx = np.unravel_index(flat_index, mask.shape)
+            runs = _runs(np.unravel_index(flat_index, mask.shape))
             for name in job_variables(job):
                 ds, data = g[name], np.asarray(arrays[name])
-                for i, where in enumerate(zip(*idx)):
-                    ds[where] = data[i]
+                for where, rows in runs:
+                    ds[where] = data[rows]
             f.flush()  # the data on disk before the done entries that vouch for it
             kill_point("data")
-            for where in zip(*idx):
+            for where, _ in runs:
                 mask[where] = 1
         kill_point("chunk")
 
@@ -593,6 +593,19 @@ class AtlasWriter(_Closing):
         if self._owned:
             self._lock.close()
         self._lock = None
+
+
+def _runs(idx: tuple[np.ndarray, ...]) -> list[tuple[tuple, slice]]:
+    """The entries at grid indices `idx` (one array per axis, as `np.unravel_index` gives) cut
+    into runs of consecutive positions along the last axis: (selection of the run in the grid,
+    slice of its entries), so a chunk is written with one hyperslab per run."""
+    last = idx[-1]
+    lead = np.stack(idx[:-1], axis=-1) if len(idx) > 1 else np.zeros((last.size, 0), np.intp)
+    new = np.ones(last.size, bool)
+    new[1:] = np.any(lead[1:] != lead[:-1], axis=-1) | (np.diff(last) != 1)
+    starts = np.flatnonzero(new).tolist()
+    return [(tuple(int(v) for v in lead[a]) + (slice(int(last[a]), int(last[a]) + b - a),),
+             slice(a, b)) for a, b in zip(starts, starts[1:] + [last.size])]
 
 
 def _layout_of(g: h5py.Group) -> GroupLayout:
