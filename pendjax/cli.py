@@ -506,12 +506,15 @@ def _error(message: str) -> None:
 def main(argv=None) -> int:
     """Run the `pendjax` command; returns the exit status."""
     args = make_parser().parse_args(argv)
-    from .cache import enable_compilation_cache
-
-    enable_compilation_cache()  # a per-user persistent cache (pendjax.cache): compile once
     from .atlas.errors import AtlasError, SpecError
     from .budget import BudgetError
+    from .cache import enable_compilation_cache
 
+    try:
+        enable_compilation_cache()  # a per-user persistent cache (pendjax.cache): compile once
+    except ValueError as err:  # PENDJAX_CACHE_MAX_MB is not a size
+        _error(str(err))
+        return EXIT_USAGE
     try:
         return args.func(args) or 0
     except (AtlasError, SpecError, BudgetError, CliError) as err:

@@ -46,7 +46,10 @@ from pendjax.cache import enable_compilation_cache
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_num_cpu_devices", int(os.environ.get("PENDJAX_BENCH_DEVICES", os.cpu_count() or 1)))
-enable_compilation_cache()
+try:
+    enable_compilation_cache()
+except ValueError as err:  # PENDJAX_CACHE_MAX_MB is not a size
+    raise SystemExit(f"bench_scale: error: {err}") from None
 
 import numpy as np  # noqa: E402
 

@@ -27,7 +27,10 @@ from pendjax.cache import enable_compilation_cache, use_host_cores
 
 jax.config.update("jax_enable_x64", True)
 use_host_cores()
-enable_compilation_cache()
+try:
+    enable_compilation_cache()
+except ValueError as err:  # PENDJAX_CACHE_MAX_MB is not a size
+    raise SystemExit(f"main_job: error: {err}") from None
 
 import matplotlib  # noqa: E402
 

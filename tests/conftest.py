@@ -5,7 +5,8 @@ not turned on here, because a CI run crashed (SIGSEGV inside the cache's executa
 pytest process that both wrote and read the cache; `PENDJAX_CACHE_DIR=off` keeps the CLI called
 in-process (`pendjax.cli.main`) from turning it on. The processes the suite starts (notebook
 kernels, CLI subprocesses) share one cache, `JAX_COMPILATION_CACHE_DIR` (default `.jax_cache/`
-in the repository), set in the environment only after this process's JAX has read its own.
+in the repository), set in the environment only after this process's JAX has read its own, and
+bounded as `pendjax.cache` bounds its caches, so JAX locks it against torn reads between them.
 """
 
 import os
@@ -17,8 +18,12 @@ _INHERITED_CACHE = os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
 
 import jax  # noqa: E402
 
+from pendjax import cache  # noqa: E402
+
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_num_cpu_devices", 2)
 
 os.environ["JAX_COMPILATION_CACHE_DIR"] = _INHERITED_CACHE or str(
     pathlib.Path(__file__).resolve().parents[1] / ".jax_cache")
+os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(cache.max_bytes())
+cache.date_unread_entries(pathlib.Path(os.environ["JAX_COMPILATION_CACHE_DIR"]))

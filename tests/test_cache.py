@@ -66,3 +66,52 @@ def test_trace_store_follows_the_cache(monkeypatch, tmp_path):
     monkeypatch.setenv("PENDJAX_TRACE_STORE", "on")
     monkeypatch.setenv("PENDJAX_CACHE_DIR", "off")
     assert cache.trace_store_dir() is None      # no cache, no store
+
+
+def test_cache_bound_reads_megabytes_and_names_a_bad_value(monkeypatch):
+    monkeypatch.delenv("PENDJAX_CACHE_MAX_MB", raising=False)
+    assert cache.max_bytes() == cache.DEFAULT_MAX_MB * 2**20
+    monkeypatch.setenv("PENDJAX_CACHE_MAX_MB", "0.5")
+    assert cache.max_bytes() == 2**19
+    for bad in ("", "lots", "0", "-3", "nan", "inf"):
+        monkeypatch.setenv("PENDJAX_CACHE_MAX_MB", bad)
+        with pytest.raises(ValueError, match=f"PENDJAX_CACHE_MAX_MB .*got {bad!r}"):
+            cache.max_bytes()
+
+
+def test_cli_names_a_bad_cache_bound_without_a_traceback(tmp_path):
+    env = {**os.environ, "PENDJAX_CACHE_DIR": str(tmp_path / "cache"), "PENDJAX_CACHE_MAX_MB": "big"}
+    run = subprocess.run([sys.executable, "-m", "pendjax.cli", "atlas", "info", str(TINY)], env=env,
+                         cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 2
+    assert run.stderr.strip() == ("pendjax: error: PENDJAX_CACHE_MAX_MB must be a positive number of "
+                                  "megabytes, got 'big'")
+    assert not (tmp_path / "cache").exists()    # nothing was switched on
+
+
+BOUNDED_COMPILE = """
+import warnings; warnings.simplefilter("error")   # a failed cache read or write warns: fail instead
+import jax, jax.numpy as jnp
+from pendjax.cache import enable_compilation_cache
+enable_compilation_cache()
+for n in range(1, 4):                             # three programs, each its own entry
+    jax.jit(lambda x: jnp.sin(x) * n).lower(jax.ShapeDtypeStruct((n,), jnp.float32)).compile()
+"""
+
+
+def test_a_bounded_cache_evicts_the_least_recently_used_and_locks(tmp_path):
+    """An entry left by an unbounded cache (no access time) is dated and evicted first, every
+    program compiled is still cached while the bound holds them, and JAX takes its file lock."""
+    folder = tmp_path / "cache"
+    folder.mkdir()
+    stale = folder / "jit_old-0123abcd-cache"
+    stale.write_bytes(b"x" * 300_000)           # bigger than the bound leaves room for
+    os.utime(stale, ns=(10**18, 10**18))        # and written long ago (2001)
+    env = {**os.environ, "PENDJAX_CACHE_DIR": str(folder), "PENDJAX_CACHE_MAX_MB": "0.25"}
+    subprocess.run([sys.executable, "-c", BOUNDED_COMPILE], env=env, cwd=ROOT, check=True)
+    entries = sorted(p.name for p in folder.glob("*-cache"))
+    assert stale.name not in entries            # the oldest went first
+    assert len(entries) == 3                    # the three new programs fit in 0.25 MB
+    assert all((folder / e.replace("-cache", "-atime")).exists() for e in entries)
+    assert (folder / ".lockfile").exists()      # JAX's lock: readers never meet a half-written entry
+    assert sum(p.stat().st_size for p in folder.glob("*-cache")) <= 2**18
