@@ -85,7 +85,9 @@ def add_build(sub) -> None:
                        "build continues with --resume. While it runs the build holds the lock "
                        "OUT.lock, so a second build of OUT is refused. A spec whose estimated memory "
                        "or work exceeds the limits is refused before any work (raise them with "
-                       "PENDJAX_MAX_MEMORY, PENDJAX_MAX_JOBS).")
+                       "PENDJAX_MAX_MEMORY, PENDJAX_MAX_JOBS). Without --dask or --workers, the δ_c "
+                       "job runs in a side process beside the region job (PENDJAX_SIDE_PROCESS=off: "
+                       "in this process).")
     p.add_argument("spec", type=pathlib.Path, help="sweep specification (TOML, e.g. atlas/paper.toml)")
     p.add_argument("-o", "--output", type=pathlib.Path, default=None,
                    help="output file (default: SPEC with the suffix .h5)")
@@ -107,7 +109,7 @@ def run_build(args) -> int:
     import jax
 
     from .atlas import build_atlas, load_spec
-    from .atlas.build import check_build
+    from .atlas.build import LocalExecutor, check_build, side_process_wanted
     from .cache import use_host_cores
 
     use_host_cores()  # one JAX CPU device per core: the work queue is sharded over them
@@ -116,7 +118,7 @@ def run_build(args) -> int:
         jax.config.update("jax_enable_x64", True)
     out = check_build(spec, args.output or args.spec.with_suffix(".h5"))
     with contextlib.ExitStack() as stack:
-        executor = None
+        executor = LocalExecutor(side_process=side_process_wanted())
         if args.dask or args.workers:
             from .atlas.cluster import dask_executor
 

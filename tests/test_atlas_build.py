@@ -1,7 +1,9 @@
 """Building atlases with the real region engine: the file holds the in-memory `stable_region`
-results, a build killed with SIGKILL resumes to the same contents, a Dask build equals the local
-one, and the CLI plots the Fig. 6 surfaces."""
+results, a build killed with SIGKILL resumes to the same contents, a Dask build and one with a side
+process equal the local one, and the CLI plots the Fig. 6 surfaces."""
 
+import dataclasses
+import multiprocessing
 import os
 import pathlib
 import signal
@@ -17,6 +19,7 @@ import xarray as xr
 import pendjax as pj
 from pendjax.atlas import build as atlas_build
 from pendjax.atlas import store
+from pendjax.atlas.errors import SpecError
 from pendjax.atlas.spec import load_spec, parse_spec
 from pendjax.cli import main
 
@@ -194,6 +197,33 @@ def test_dask_build_equals_local_build(small, tmp_path, jax_cache):
     assert_same_contents(out, ref)
 
 
+def test_side_process_build_equals_one_process_build(tiny, tmp_path):
+    """The δ_c chunks computed in `LocalExecutor`'s spawned side process (one CPU device, where
+    this process has two) give the file of the one-process build, bit for bit."""
+    out = tmp_path / "side.h5"
+    executor = atlas_build.LocalExecutor(side_process=True)
+    report = atlas_build.build_atlas(TINY, out, executor=executor, progress=False)
+    assert report.conditions == 4 + 3
+    assert_same_contents(out, tiny)
+    assert not multiprocessing.active_children()    # the side process ended with the build
+
+
+def test_side_process_stops_with_its_caller_and_passes_its_errors_on():
+    spec = load_spec(TINY)
+    critical = [t for t in atlas_build.chunk_tasks(spec) if t.job == "critical"]
+    executor = atlas_build.LocalExecutor(side_process=True)
+    results = executor.imap(spec.bundle(), critical)
+    task, arrays = next(results)
+    assert task is critical[0] and set(arrays) == {"delta_c", "delta_c_neg"}
+    assert len(multiprocessing.active_children()) == 1
+    results.close()                                 # a caller that stops early
+    assert not multiprocessing.active_children()    # stops the side process
+    wrong = dataclasses.replace(critical[0], sweep="no_such_sweep")
+    with pytest.raises(SpecError, match="no sweep 'no_such_sweep'"):
+        list(executor.imap(spec.bundle(), [wrong]))
+    assert not multiprocessing.active_children()
+
+
 def test_cli_plots_fig6_surfaces_as_png(tiny, tmp_path, capsys):
     for style in ("surface", "lines", "map"):
         png = tmp_path / f"delta_{style}.png"
@@ -201,3 +231,13 @@ def test_cli_plots_fig6_surfaces_as_png(tiny, tmp_path, capsys):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["atlas", "plot", str(tiny), "--sweep", "nope"]) == 2
     assert "no sweep 'nope'; it has delta, slip" in capsys.readouterr().err
+
+
+def test_the_side_process_is_on_unless_the_environment_turns_it_off(monkeypatch):
+    monkeypatch.delenv("PENDJAX_SIDE_PROCESS", raising=False)
+    assert atlas_build.side_process_wanted()
+    for off in ("off", "OFF", "0", "none", ""):
+        monkeypatch.setenv("PENDJAX_SIDE_PROCESS", off)
+        assert not atlas_build.side_process_wanted()
+    monkeypatch.setenv("PENDJAX_SIDE_PROCESS", "on")
+    assert atlas_build.side_process_wanted()

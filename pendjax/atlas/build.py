@@ -203,20 +203,80 @@ def run_task(bundle: str, task: Task) -> dict[str, np.ndarray]:
     return {k: np.asarray(v)[: task.size] for k, v in fn(spec, model, cond).items()}
 
 
+def worker_run(bundle: str, task: Task) -> dict[str, np.ndarray]:
+    """`run_task` in a worker process (a Dask worker, or `LocalExecutor`'s side process): enables
+    the persistent compilation cache there (`pendjax.cache`, so workers share compiled programs)
+    and x64 if the spec asks for float64."""
+    import jax
+
+    from ..cache import enable_compilation_cache
+
+    enable_compilation_cache()
+    if spec_from_bundle(bundle).numerics.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    return run_task(bundle, task)
+
+
+def _quiet_worker() -> None:
+    """A side process leaves Ctrl-C to its parent, which stops it (no second traceback)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def side_process_wanted() -> bool:
+    """Whether `pendjax atlas build` runs the δ_c job in a side process
+    (`LocalExecutor(side_process=True)`): yes unless `PENDJAX_SIDE_PROCESS` is `off` (or `0`,
+    `none`, empty)."""
+    import os
+
+    from ..cache import OFF
+
+    return os.environ.get("PENDJAX_SIDE_PROCESS", "on").strip().lower() not in OFF
+
+
 class LocalExecutor:
-    """Runs the chunks in this process, `threads` at a time, yielding results in order; one more
-    chunk is queued than there are threads, so the next chunk computes while the caller writes
-    the one yielded.
+    """Runs the chunks on this machine, yielding each result as it is ready.
 
-    The default is one thread: with two, the first region and δ_c chunks compile side by side,
-    but a CI run crashed with SIGSEGV while one thread lowered the δ_c program and the other
-    compiled a region program (JAX 0.10.2, XLA:CPU), so concurrent compilation is opt-in
-    (`LocalExecutor(threads=2)`) until that is understood."""
+    - `threads`: the region chunks (and δ_c chunks without a side process) run in this process,
+      `threads` at a time, in order; one more chunk is queued than there are threads, so the
+      next chunk computes while the caller writes the one yielded. The default is one thread: with
+      two, programs compile side by side in one process, and a CI run crashed with SIGSEGV while
+      one thread lowered the δ_c program and the other compiled a region program (JAX 0.10.2,
+      XLA:CPU), so it is opt-in until that is understood.
+    - `side_process`: the δ_c chunks run in one spawned worker process (`worker_run`, as on a
+      Dask worker: one CPU device, the same bits), all queued at the start, so the two jobs
+      compile and compute side by side in separate processes from the first chunk. The caller
+      stays the single writer. A caller that stops early stops the process.
+    """
 
-    def __init__(self, threads: int = 1):
+    def __init__(self, threads: int = 1, side_process: bool = False):
         self.threads = max(1, threads)
+        self.side_process = side_process
 
     def imap(self, bundle: str, tasks: Iterable[Task]) -> Iterator[tuple[Task, dict]]:
+        import multiprocessing
+
+        tasks = list(tasks)
+        aside = [t for t in tasks if self.side_process and t.job == "critical"]
+        here = [t for t in tasks if not (self.side_process and t.job == "critical")]
+        pool = multiprocessing.get_context("spawn").Pool(1, _quiet_worker) if aside else None
+        try:
+            waiting = collections.deque((t, pool.apply_async(worker_run, (bundle, t))) for t in aside)
+            for result in self._in_process(bundle, here):
+                yield result
+                while waiting and waiting[0][1].ready():
+                    task, pending = waiting.popleft()
+                    yield task, pending.get()
+            while waiting:
+                task, pending = waiting.popleft()
+                yield task, pending.get()
+        finally:  # a caller that stops early does not wait for the side process
+            if pool is not None:
+                pool.terminate()
+                pool.join()
+
+    def _in_process(self, bundle: str, tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
         from concurrent.futures import ThreadPoolExecutor
 
         pool = ThreadPoolExecutor(self.threads)

@@ -11,21 +11,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterable, Iterator
 
-from .build import Task, run_task
-
-
-def worker_run(bundle: str, task: Task):
-    """The task as run on a worker process: enables x64 there if the spec asks for float64, and
-    the persistent compilation cache (`pendjax.cache`), so workers share compiled programs."""
-    import jax
-
-    from ..cache import enable_compilation_cache
-    from .spec import spec_from_bundle
-
-    enable_compilation_cache()
-    if spec_from_bundle(bundle).numerics.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
-    return run_task(bundle, task)
+from .build import Task, worker_run
 
 
 class DaskExecutor:
