@@ -263,14 +263,16 @@ class LocalExecutor:
         pool = multiprocessing.get_context("spawn").Pool(1, _quiet_worker) if aside else None
         try:
             waiting = collections.deque((t, pool.apply_async(worker_run, (bundle, t))) for t in aside)
-            for result in self._in_process(bundle, here):
-                yield result
-                while waiting and waiting[0][1].ready():
+
+            def side_results(wait: bool):
+                while waiting and (wait or waiting[0][1].ready()):
                     task, pending = waiting.popleft()
                     yield task, pending.get()
-            while waiting:
-                task, pending = waiting.popleft()
-                yield task, pending.get()
+
+            for result in self._in_process(bundle, here):
+                yield result
+                yield from side_results(wait=False)
+            yield from side_results(wait=True)
         finally:  # a caller that stops early does not wait for the side process
             if pool is not None:
                 pool.terminate()
