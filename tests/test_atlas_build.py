@@ -9,6 +9,7 @@ import pathlib
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import h5py
@@ -231,6 +232,17 @@ def test_cli_plots_fig6_surfaces_as_png(tiny, tmp_path, capsys):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["atlas", "plot", str(tiny), "--sweep", "nope"]) == 2
     assert "no sweep 'nope'; it has delta, slip" in capsys.readouterr().err
+
+
+def test_a_side_process_that_dies_is_an_atlas_error_not_a_hang():
+    spec = load_spec(TINY)
+    critical = [t for t in atlas_build.chunk_tasks(spec) if t.job == "critical"]
+    results = atlas_build.LocalExecutor(side_process=True).imap(spec.bundle(), critical)
+    # killed while it still starts (imports and compiling take seconds)
+    threading.Timer(0.5, lambda: [p.kill() for p in multiprocessing.active_children()]).start()
+    with pytest.raises(store.AtlasError, match="side process ended abruptly.*--resume"):
+        list(results)
+    assert not multiprocessing.active_children()
 
 
 def test_the_side_process_is_on_unless_the_environment_turns_it_off(monkeypatch):

@@ -96,8 +96,8 @@ def jobs(spec: AtlasSpec) -> tuple[str, ...]:
 
 def chunk_tasks(spec: AtlasSpec, pending=None) -> list[Task]:
     """All chunks, or those holding a pending index (`pending(sweep, job)` → flat indices): the
-    first chunk of every job first (with `LocalExecutor(threads=2)` their programs compile side
-    by side), then the others job by job, sweep by sweep."""
+    first chunk of every job first (with a side process or `LocalExecutor(threads=2)` their
+    programs compile side by side), then the others job by job, sweep by sweep."""
     size = spec.numerics.chunk
     out = []
     for job in jobs(spec):
@@ -256,27 +256,41 @@ class LocalExecutor:
 
     def imap(self, bundle: str, tasks: Iterable[Task]) -> Iterator[tuple[Task, dict]]:
         import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures.process import BrokenProcessPool
 
         tasks = list(tasks)
         aside = [t for t in tasks if self.side_process and t.job == "critical"]
         here = [t for t in tasks if not (self.side_process and t.job == "critical")]
-        pool = multiprocessing.get_context("spawn").Pool(1, _quiet_worker) if aside else None
+        # not multiprocessing.Pool: it waits forever for the task of a worker that died
+        pool = (ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), _quiet_worker)
+                if aside else None)
+        waiting = collections.deque((t, pool.submit(worker_run, bundle, t)) for t in aside)
         try:
-            waiting = collections.deque((t, pool.apply_async(worker_run, (bundle, t))) for t in aside)
 
             def side_results(wait: bool):
-                while waiting and (wait or waiting[0][1].ready()):
+                while waiting and (wait or waiting[0][1].done()):
                     task, pending = waiting.popleft()
-                    yield task, pending.get()
+                    try:
+                        result = pending.result()
+                    except BrokenProcessPool:
+                        raise store.AtlasError(
+                            "the δ_c side process ended abruptly (killed, or crashed); the chunks "
+                            "written so far are kept: continue with --resume (PENDJAX_SIDE_PROCESS"
+                            "=off builds in one process)") from None
+                    yield task, result
 
             for result in self._in_process(bundle, here):
                 yield result
                 yield from side_results(wait=False)
             yield from side_results(wait=True)
-        finally:  # a caller that stops early does not wait for the side process
+        finally:
+            if pool is not None and waiting:  # stopped early: do not wait for the running chunk
+                # (no public call stops a running task before Python 3.14's terminate_workers)
+                for process in list(pool._processes.values()):
+                    process.terminate()
             if pool is not None:
-                pool.terminate()
-                pool.join()
+                pool.shutdown(wait=True, cancel_futures=True)
 
     def _in_process(self, bundle: str, tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
         from concurrent.futures import ThreadPoolExecutor
