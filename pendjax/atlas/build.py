@@ -265,8 +265,9 @@ class LocalExecutor:
         # not multiprocessing.Pool: it waits forever for the task of a worker that died
         pool = (ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), _quiet_worker)
                 if aside else None)
-        waiting = collections.deque((t, pool.submit(worker_run, bundle, t)) for t in aside)
+        waiting = collections.deque()
         try:
+            waiting.extend((t, pool.submit(worker_run, bundle, t)) for t in aside)
 
             def side_results(wait: bool):
                 while waiting and (wait or waiting[0][1].done()):
@@ -287,7 +288,7 @@ class LocalExecutor:
         finally:
             if pool is not None and waiting:  # stopped early: do not wait for the running chunk
                 # (no public call stops a running task before Python 3.14's terminate_workers)
-                for process in list(pool._processes.values()):
+                for process in list((pool._processes or {}).values()):
                     process.terminate()
             if pool is not None:
                 pool.shutdown(wait=True, cancel_futures=True)
