@@ -172,7 +172,7 @@ def atlas():
     """Cold and warm `pendjax atlas build` of the default spec in fresh processes, each with an
     empty cache at first: as users run it; with the trace store off (`PENDJAX_TRACE_STORE=off`:
     the compilation cache alone, the baseline of `warm_ratio`); and in one process
-    (`PENDJAX_SIDE_PROCESS=off`: the δ_c job beside the region job, the baseline of
+    (`PENDJAX_SIDE_PROCESS=off`: the δ_c job after the region job, the baseline of
     `side_cold_ratio` and `side_warm_ratio`)."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -238,8 +238,14 @@ def test_a_side_process_that_dies_is_an_atlas_error_not_a_hang():
     spec = load_spec(TINY)
     critical = [t for t in atlas_build.chunk_tasks(spec) if t.job == "critical"]
     results = atlas_build.LocalExecutor(side_process=True).imap(spec.bundle(), critical)
-    # killed while it still starts (imports and compiling take seconds)
-    threading.Timer(0.5, lambda: [p.kill() for p in multiprocessing.active_children()]).start()
+
+    def kill_the_side_process():  # as soon as it exists: its imports and compiling take seconds
+        while not (children := multiprocessing.active_children()):
+            time.sleep(0.02)
+        for child in children:
+            child.kill()
+
+    threading.Thread(target=kill_the_side_process, daemon=True).start()
     with pytest.raises(store.AtlasError, match="side process ended abruptly.*--resume"):
         list(results)
     assert not multiprocessing.active_children()
