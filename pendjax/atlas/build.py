@@ -261,10 +261,12 @@ class LocalExecutor:
 
         tasks = list(tasks)
         aside = [t for t in tasks if self.side_process and t.job == "critical"]
-        here = [t for t in tasks if not (self.side_process and t.job == "critical")]
+        if not aside:
+            yield from self._in_process(bundle, tasks)
+            return
+        here = [t for t in tasks if t.job != "critical"]
         # not multiprocessing.Pool: it waits forever for the task of a worker that died
-        pool = (ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), _quiet_worker)
-                if aside else None)
+        pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), _quiet_worker)
         waiting = collections.deque()
         try:
             waiting.extend((t, pool.submit(worker_run, bundle, t)) for t in aside)
@@ -286,12 +288,11 @@ class LocalExecutor:
                 yield from side_results(wait=False)
             yield from side_results(wait=True)
         finally:
-            if pool is not None and waiting:  # stopped early: do not wait for the running chunk
-                # (no public call stops a running task before Python 3.14's terminate_workers)
+            if waiting:  # stopped early: do not wait for the running chunk (no public call stops
+                # a running task before Python 3.14's terminate_workers)
                 for process in list((pool._processes or {}).values()):
                     process.terminate()
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
+            pool.shutdown(wait=True, cancel_futures=True)
 
     def _in_process(self, bundle: str, tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
         from concurrent.futures import ThreadPoolExecutor
