@@ -203,15 +203,22 @@ def run_task(bundle: str, task: Task) -> dict[str, np.ndarray]:
     return {k: np.asarray(v)[: task.size] for k, v in fn(spec, model, cond).items()}
 
 
-def worker_run(bundle: str, task: Task) -> dict[str, np.ndarray]:
-    """`run_task` in a worker process (a Dask worker, or `LocalExecutor`'s side process): enables
-    the persistent compilation cache there (`pendjax.cache`, so workers share compiled programs)
-    and x64 if the spec asks for float64."""
-    import jax
-
+@functools.cache
+def _worker_cache() -> None:
+    """Switch the persistent compilation cache on in a worker process, once: each call scans the
+    cache directory under its lock (10 ms per call with 1 000 files)."""
     from ..cache import enable_compilation_cache
 
     enable_compilation_cache()
+
+
+def worker_run(bundle: str, task: Task) -> dict[str, np.ndarray]:
+    """`run_task` in a worker process (a Dask worker, or `LocalExecutor`'s side process): enables
+    the persistent compilation cache there (`pendjax.cache`, so workers share compiled programs)
+    at its first task, and x64 if the spec asks for float64."""
+    import jax
+
+    _worker_cache()
     if spec_from_bundle(bundle).numerics.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     return run_task(bundle, task)
