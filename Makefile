@@ -49,7 +49,7 @@ browser:
 	  fi; \
 	fi
 
-## bench: the benchmarks of scripts/ (numbers go in the README; bench_scale.py takes about an hour)
+## bench: the benchmarks of scripts/ (numbers go in the README; bench_scale.py takes 20 minutes to an hour, by the machine's speed)
 bench: $(STAMP)
 	mkdir -p $(OUT)
 	$(PY) scripts/bench_equilibria.py

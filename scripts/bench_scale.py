@@ -24,7 +24,8 @@ Every number is printed with the machine's load average when it was measured.
    trace store off (`PENDJAX_TRACE_STORE=off`, the compilation cache alone) and in one process
    (`PENDJAX_SIDE_PROCESS=off`, no δ_c side process) as baselines.
 4. Big: a 10⁴-condition × 256² spec (δ, v_x, slip, ΔF, 10 values each), a sample of its chunks
-   timed after compilation and the build extrapolated from it (stated as such).
+   each run twice (the first compiles what it needs), the build extrapolated from the second
+   runs (stated as such, with the sample's standard error and the compiling the sample met).
 5. Memory: the peak resident memory of a fresh process running (b) at each size.
 """
 
@@ -226,25 +227,41 @@ load_shift = { start = -0.2, stop = 0.1, num = 10 }
 
 
 def big(sample: int):
-    """A sample of the 10⁴-condition spec's chunks, timed after compilation; extrapolated."""
+    """A sample of the 10⁴-condition spec's chunks (drawn without replacement, seed 0), each run
+    twice: the first run compiles what the chunk needs that earlier chunks did not (a larger
+    power-of-two bucket of refinement cells or listed points), the second is timed. The build is
+    extrapolated from the second runs, with the sample's standard error, plus the compiling the
+    sample met (its first runs less its second runs: a one-off cost, not multiplied)."""
     spec = parse_spec(BIG_SPEC)
     tasks = atlas_build.chunk_tasks(spec)
     out = {"conditions": spec.size, "load": [load()]}
     rng = np.random.default_rng(0)
+
+    def seconds_of(task):
+        t = time.perf_counter()
+        atlas_build.run_task(spec.bundle(), task)
+        return time.perf_counter() - t
+
     for job in ("region", "critical"):
         mine = [t for t in tasks if t.job == job]
-        atlas_build.run_task(spec.bundle(), mine[0])                  # compiles
         pick = rng.choice(len(mine), size=min(sample, len(mine)), replace=False)
-        seconds = []
+        first, seconds = [], []
         for k in pick:
-            t = time.perf_counter()
-            atlas_build.run_task(spec.bundle(), mine[k])
-            seconds.append(time.perf_counter() - t)
+            first.append(seconds_of(mine[k]))
+            seconds.append(seconds_of(mine[k]))
+        mean = float(np.mean(seconds))
+        se = float(np.std(seconds, ddof=1) / np.sqrt(len(seconds))) if len(seconds) > 1 else 0.0
         out[f"{job}_chunks"] = len(mine)
         out[f"{job}_sampled"] = len(seconds)
-        out[f"{job}_chunk_s_mean"] = float(np.mean(seconds))
-        out[f"{job}_extrapolated_s"] = float(np.mean(seconds)) * len(mine)
+        out[f"{job}_chunk_s_mean"] = mean
+        out[f"{job}_chunk_s_range"] = [float(np.min(seconds)), float(np.max(seconds))]
+        out[f"{job}_compile_s"] = float(np.sum(np.maximum(np.subtract(first, seconds), 0.0)))
+        out[f"{job}_extrapolated_s"] = mean * len(mine) + out[f"{job}_compile_s"]
+        out[f"{job}_extrapolated_se_s"] = se * len(mine)
     out["extrapolated_total_s"] = out["region_extrapolated_s"] + out["critical_extrapolated_s"]
+    # the sample's standard error of the total (the two jobs' samples are independent)
+    out["extrapolated_total_se_s"] = float(np.hypot(out["region_extrapolated_se_s"],
+                                                    out["critical_extrapolated_se_s"]))
     out["load"].append(load())
     print(json.dumps(out), flush=True)
     return out
@@ -276,7 +293,7 @@ def main():
     ap.add_argument("--a-max", type=int, default=1024, help="largest n for (a) (cost ∝ n²)")
     ap.add_argument("--agree", type=int, default=50, help="conditions of the agreement set")
     ap.add_argument("--agree-n", type=int, default=1024, help="grid size of the agreement set")
-    ap.add_argument("--big-sample", type=int, default=6, help="chunks of each job timed in (4)")
+    ap.add_argument("--big-sample", type=int, default=16, help="chunks of each job timed in (4)")
     ap.add_argument("--skip", default="", help="comma-separated stages to skip: "
                     "sizes, agree, atlas, big, memory")
     ap.add_argument("--json", help="write the results to this file")
