@@ -236,12 +236,8 @@ def big(sample: int):
     tasks = atlas_build.chunk_tasks(spec)
     out = {"conditions": spec.size, "load": [load()]}
     rng = np.random.default_rng(0)
-
-    def seconds_of(task):
-        t = time.perf_counter()
-        atlas_build.run_task(spec.bundle(), task)
-        return time.perf_counter() - t
-
+    bundle = spec.bundle()
+    seconds_of = lambda task: timed(lambda: atlas_build.run_task(bundle, task))[0]
     for job in ("region", "critical"):
         mine = [t for t in tasks if t.job == job]
         pick = rng.choice(len(mine), size=min(sample, len(mine)), replace=False)
