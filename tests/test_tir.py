@@ -295,7 +295,6 @@ COMBINED = MF52.replace("PVY2                     = 0", "PVY2 = 0\nRBY1 = 5\nRCY
         (MF52, "PKX1                     = 21.51", "PKX1 = -21.51",
          r"\[LONGITUDINAL_COEFFICIENTS\] PKX1 = -21\.51: slip stiffness .* must be > 0"),
         (MF52, "[VERTICAL]", "[VERTICAL", r"malformed section header"),
-        (MF52, "PEX2                     = 0.095", "PEX2 = 0.095\nPEX2 = 0.1", r"PEX2 given twice"),
         (MF52, "PCY1                     = 1.193", "PCY1 = -1.3",
          r"tyre\.tir: \[LATERAL_COEFFICIENTS\] PCY1 = -1\.3: shape factor C_y = PCY1·LCY must "
          r"be > 0"),
@@ -333,3 +332,64 @@ def test_a_side_the_file_cannot_be_mirrored_to_is_named(tmp_path):
 def test_key_outside_a_section_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"tyre\.tir:1: 'FITTYP = 6' is outside any \[SECTION\]"):
         read_tir(write(tmp_path, "FITTYP = 6\n" + MF52))
+
+
+# -- sections and keys written twice ---------------------------------------------------------------
+
+
+def lines_of(text, line):
+    """The 1-based numbers of the lines of `text` that read `line` (surrounding blanks ignored)."""
+    return [i for i, row in enumerate(text.splitlines(), start=1) if row.strip() == line]
+
+
+@pytest.mark.parametrize(
+    "old, new, what, first, repeat",
+    [  # a key the Magic Formula reads, a section it reads, a key only the second copy gives
+        ("PEX2                     = 0.095", "PEX2 = 0.095\nPEX2 = 0.1",
+         r"\[LONGITUDINAL_COEFFICIENTS\] PEX2", "PEX2 = 0.095", "PEX2 = 0.1"),
+        ("[LATERAL_COEFFICIENTS]", "[LATERAL_COEFFICIENTS]\n[LATERAL_COEFFICIENTS]",
+         r"\[LATERAL_COEFFICIENTS\]", "[LATERAL_COEFFICIENTS]", None),
+        ("[VERTICAL]", "[SCALING_COEFFICIENTS]\nLKY = 2\n[VERTICAL]",
+         r"\[SCALING_COEFFICIENTS\]", "[SCALING_COEFFICIENTS]", None),
+    ],
+)
+def test_a_repeat_of_what_is_read_is_refused_naming_both_lines(tmp_path, old, new, what, first,
+                                                                repeat):
+    text = MF52.replace(old, new)
+    lines = lines_of(text, first) if repeat is None else lines_of(text, first) + lines_of(text, repeat)
+    assert len(lines) == 2
+    with pytest.raises(ValueError, match=rf"tyre\.tir: {what} is written twice \(lines "
+                                         rf"{lines[0]} and {lines[1]}\)"):
+        MagicFormula.from_tir(write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    "old, new, what, line",
+    [  # a section not read, a key of a section not read, a camber key of a section read
+        ("[VERTICAL]", "[DIMENSION]\nWIDTH = 0.2\n[VERTICAL]", r"\[DIMENSION\]", "[DIMENSION]"),
+        ("WIDTH                    = 0.205", "WIDTH = 0.205\nWIDTH = 0.21",
+         r"\[DIMENSION\] WIDTH", None),
+        ("PDY3                     = 11.1              $ camber: not used at zero camber",
+         "PDY3 = 11.1\nPDY3 = 12", r"\[LATERAL_COEFFICIENTS\] PDY3", None),
+    ],
+)
+def test_a_repeat_of_what_is_not_read_warns_and_changes_nothing(tmp_path, old, new, what, line):
+    text = MF52.replace(old, new)
+    if line is None:
+        key = new.split(" = ")[0]
+        lines = [i for i, row in enumerate(text.splitlines(), start=1) if row.startswith(key + " ")]
+    else:
+        lines = lines_of(text, line)
+    assert old in MF52 and len(lines) == 2
+    with pytest.warns(UserWarning, match=rf"tyre\.tir: {what} is written twice \(lines "
+                                         rf"{lines[0]} and {lines[1]}\); pendjax does not read it"):
+        tire = MagicFormula.from_tir(write(tmp_path, text))
+    plain = MagicFormula.from_tir(write(tmp_path, MF52, name="plain.tir"))
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.all(a == b)), tire, plain))
+
+
+def test_a_later_copy_of_a_section_is_still_checked_line_by_line(tmp_path):
+    text = MF52 + "[DIMENSION]\nWIDTH = 0.2 0.3\n"
+    with pytest.raises(ValueError, match=rf"tyre\.tir:{len(text.splitlines())}: \[DIMENSION\] "
+                                         r"WIDTH: malformed value"):
+        read_tir(write(tmp_path, text))

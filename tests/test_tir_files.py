@@ -17,7 +17,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pendjax.tires import MagicFormula, read_tir
+from pendjax.tires import MagicFormula, parse_tir, read_tir
+
+# Chrono's FED 60 psi file writes a section twice: its warning is tested once, below.
+pytestmark = pytest.mark.filterwarnings("ignore:.*DEFLECTION_LOAD_CURVE. is written twice")
 
 DATA = pathlib.Path(__file__).parent / "data" / "tir"
 FILES = sorted(p.name for p in DATA.glob("*.tir"))
@@ -261,3 +264,24 @@ def test_gradients_are_finite_at_zero_slip_and_at_full_slip(name):
         assert np.all(np.isfinite(jac)), (alpha, slip)
         grads = jax.grad(lambda t: sum(t.forces(alpha, slip, Fz0, VX)))(tire)
         assert all(np.all(np.isfinite(g)) for g in jax.tree_util.tree_leaves(grads))
+
+
+def test_chronos_repeated_deflection_curve_is_a_warning_not_a_refusal():
+    """Chrono's FED 60 psi tire writes [DEFLECTION_LOAD_CURVE] (a vertical table, not read for
+    the Magic Formula) twice: the tire loads with one warning naming both lines, and equals the
+    tire of the same file without the second copy."""
+    path = DATA / "chrono_335_65R22_5_G275MSA_60psi.tir"
+    text = path.read_text(encoding="latin-1")
+    lines = [i for i, row in enumerate(text.splitlines(), start=1)
+             if row.strip() == "[DEFLECTION_LOAD_CURVE]"]
+    assert len(lines) == 2
+    with pytest.warns(UserWarning) as caught:
+        tire = MagicFormula.from_tir(path)
+    messages = [str(w.message) for w in caught]
+    assert messages == [f"{path}: [DEFLECTION_LOAD_CURVE] is written twice (lines {lines[0]} and "
+                        f"{lines[1]}); pendjax does not read it, so only the first copy is kept"]
+    assert "\n" not in messages[0]
+    first_only = "\n".join(text.splitlines()[:lines[1] - 2])  # up to the comment line before it
+    assert not parse_tir(first_only).repeats
+    plain = MagicFormula.from_tir(parse_tir(first_only, "first copy only"))
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.all(a == b)), tire, plain))

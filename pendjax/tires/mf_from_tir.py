@@ -63,6 +63,11 @@ F_x(α) → F_x(−α)) when the file's TYRESIDE is the other side; 'symmetric' 
 make it differ from its mirror image (S_Hy, S_Vy, PEY3, RBY3, RHX1, RVY1, RVY2), as Adams does
 for TYRESIDE = 'SYMMETRIC'.
 
+**Repeats.** A section or key written more than once (`TirFile.repeats`) is refused (ValueError
+naming it and the lines of every copy) when it is read for the tire, since the copies may
+disagree; otherwise a UserWarning names it and its lines, and the file is read (Project Chrono's
+FED tires write [DEFLECTION_LOAD_CURVE], a vertical table not read here, twice).
+
 **Not read:** camber (γ = 0: PDX3, PDY3, PEY4, PKY3, PHY3, PVY3, PVY4, RBX3, RBY4, RVY3, ...),
 inflation pressure (PPX*, PPY*: evaluated at NOMPRES, a warning when INFLPRES differs), turn slip,
 the moments (Mx, My, Mz), speed effects (LMUV, LONGVL), the transient and relaxation behaviour
@@ -93,10 +98,46 @@ _FORMATS = (
 _LON, _LAT, _SCALE = "LONGITUDINAL_COEFFICIENTS", "LATERAL_COEFFICIENTS", "SCALING_COEFFICIENTS"
 
 
+class _ReadLog:
+    """A `TirFile` seen through `get` (as `TirFile.get`), recording in `read` each (SECTION, KEY)
+    looked up, found or not."""
+
+    def __init__(self, tir: TirFile):
+        self.tir, self.path, self.read = tir, tir.path, set()
+
+    def get(self, section: str, key: str, default=None):
+        self.read.add((section.upper(), key.upper()))
+        return self.tir.get(section, key, default)
+
+
+def _lines(lines) -> str:
+    return ", ".join(map(str, lines[:-1])) + f" and {lines[-1]}"
+
+
+def _check_repeats(tir: TirFile, read: set) -> None:
+    """Refuse a repeated section or key among those `read`; warn about the other repeats."""
+    sections_read = {section for section, _ in read}
+    unread = []
+    for what, lines in sorted(tir.repeats.items(), key=lambda item: item[1][1]):
+        if isinstance(what, tuple):
+            name, used = f"[{what[0]}] {what[1]}", what in read
+        else:
+            name, used = f"[{what}]", what in sections_read
+        times = "twice" if len(lines) == 2 else f"{len(lines)} times"
+        place = f"{tir.path}: {name} is written {times} (lines {_lines(lines)})"
+        if used:
+            raise ValueError(f"{place}; the Magic Formula reads it and the copies may differ: keep "
+                             "one")
+        unread.append(place)
+    for place in unread:
+        warnings.warn(f"{place}; pendjax does not read it, so only the first copy is kept",
+                      UserWarning, stacklevel=4)
+
+
 class _Reader:
     """Numbers of one file, each fetched with the file, section and key named in any error."""
 
-    def __init__(self, tir: TirFile):
+    def __init__(self, tir: _ReadLog):
         self.tir = tir
 
     def where(self, section, key, value):
@@ -163,11 +204,11 @@ def mf_version(tir: TirFile) -> str:
         raise ValueError(f"{tir.path}: no [MODEL] FITTYP or PROPERTY_FILE_FORMAT naming the "
                          f"Magic Formula version, and no [{_LAT}] PCY1: not an MF 5.x/6.x file")
     warnings.warn(f"{tir.path}: no [MODEL] FITTYP names the Magic Formula version; read as "
-                  "MF 5.2 from its P-coefficients", UserWarning, stacklevel=3)
+                  "MF 5.2 from its P-coefficients", UserWarning, stacklevel=5)
     return "5.2"
 
 
-def _side_transform(tir: TirFile, side) -> str | None:
+def _side_transform(tir: _ReadLog, side) -> str | None:
     """None, 'mirror' or 'symmetric': what turns the file's tire into the one mounted on `side`."""
     if side is not None and (not isinstance(side, str)
                              or side.lower() not in ("left", "right", "symmetric")):
@@ -205,8 +246,18 @@ def magic_formula_parameters(tir: TirFile, side=None) -> dict:
 
     **Raises** ValueError naming the file, the section, the key and its value for an unknown
     version, an unconvertible unit, a missing, non-numeric or non-finite required coefficient,
-    or coefficients that give no valid Magic Formula.
+    or coefficients that give no valid Magic Formula; naming the section or key and its lines for
+    a repeat of one that is read (module docstring, "Repeats"; other repeats: a UserWarning).
     """
+    log = _ReadLog(tir)
+    try:
+        return _parameters(log, side)
+    finally:
+        _check_repeats(tir, log.read)
+
+
+def _parameters(tir: _ReadLog, side) -> dict:
+    """`magic_formula_parameters` of the file seen through `tir`, which records the keys read."""
     r = _Reader(tir)
     version = mf_version(tir)
     units = unit_factors(tir)
@@ -286,7 +337,7 @@ def magic_formula_parameters(tir: TirFile, side=None) -> dict:
                 load=load, gx=gx, gy=gy, transform=transform)
 
 
-def _warn_pressure(tir: TirFile, version: str) -> None:
+def _warn_pressure(tir: _ReadLog, version: str) -> None:
     """Warn when an MF 6.x file's inflation pressure differs from its nominal one (not modelled)."""
     if not version.startswith("6"):
         return
@@ -294,4 +345,4 @@ def _warn_pressure(tir: TirFile, version: str) -> None:
     if isinstance(p, float) and isinstance(p0, float) and p != p0:
         warnings.warn(f"{tir.path}: [OPERATING_CONDITIONS] INFLPRES = {p!r} differs from NOMPRES = "
                       f"{p0!r}; pressure effects (PPX*, PPY*) are not modelled: the tire is "
-                      "evaluated at its nominal pressure", UserWarning, stacklevel=4)
+                      "evaluated at its nominal pressure", UserWarning, stacklevel=5)

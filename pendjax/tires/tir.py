@@ -27,11 +27,17 @@ class TirFile:
       with no value, `KEY =`); section names and keys upper case. No unit conversion is applied.
     - `tables`: `tables[SECTION]`, the raw rows (str) of tabular blocks: rows of numbers with no
       KEY = VALUE (e.g. [SHAPE]), with the `{header}` or `(NAME)` line that opens a block if any.
+    - `repeats`: what the file writes more than once, and the lines (1-based) where: `SECTION` →
+      the lines of each `[SECTION]` header, `(SECTION, KEY)` → the lines of each `KEY =` in one
+      copy of the section. `sections` and `tables` keep the first copy (as Adams and Chrono read
+      such files); whoever reads the file decides whether a repeat matters (`from_tir` refuses a
+      repeat of what it reads and warns about the rest).
     """
 
     path: str
     sections: dict
     tables: dict
+    repeats: dict = dataclasses.field(default_factory=dict)
 
     def get(self, section: str, key: str, default=None):
         """The value of `key` in `section` (case-insensitive); `default` if absent or empty."""
@@ -96,14 +102,22 @@ def parse_tir(text: str, path: str = "<text>") -> TirFile:
     kept in `TirFile.tables`: rows of numbers anywhere in a section (the [SHAPE] of MF-Tyre 5.x
     files has no header), and any row after a `{...}` header or a `(NAME)` line.
 
+    A section or a key written twice is no error here: the first copy is kept and the lines of
+    every copy are recorded in `TirFile.repeats` (a later copy of a section is still checked line
+    by line).
+
     **Returns:** a `TirFile`.
 
     **Raises** ValueError naming the file and line for anything else: a line that fits none of
-    these (malformed line), a malformed value, a key outside any section, a repeated key or section.
+    these (malformed line), a malformed value, a key outside any section.
     """
     sections: dict = {}
     tables: dict = {}
+    repeats: dict = {}
+    header_line: dict = {}  # SECTION → line of its first header
+    key_line: dict = {}  # (SECTION, KEY) → line of its first KEY = in this copy of the section
     current, in_table = None, False
+    keys, rows = {}, []  # where the current copy's keys and table rows go
     for lineno, line in enumerate(text.splitlines(), start=1):
         where = f"{path}:{lineno}"
         body = _strip_comment(line).strip()
@@ -112,9 +126,14 @@ def parse_tir(text: str, path: str = "<text>") -> TirFile:
         head = _SECTION.match(body)
         if head:
             current, in_table = head.group(1).upper(), False
-            if current in sections:
-                raise ValueError(f"{where}: section [{current}] appears twice")
-            sections[current] = {}
+            if current in header_line:  # a later copy: checked, recorded, not kept
+                repeats.setdefault(current, [header_line[current]]).append(lineno)
+                keys, rows = {}, []
+                key_line = {k: v for k, v in key_line.items() if k[0] != current}
+            else:
+                header_line[current] = lineno
+                keys = sections[current] = {}
+                rows = tables.setdefault(current, [])
             continue
         if body.startswith("[") or body.endswith("]"):
             raise ValueError(f"{where}: malformed section header {line.strip()!r}")
@@ -123,23 +142,27 @@ def parse_tir(text: str, path: str = "<text>") -> TirFile:
         key, eq, val = body.partition("=")
         key = key.strip().upper()
         if eq and _NAME.match(key):
-            if key in sections[current]:
-                raise ValueError(f"{where}: {key} given twice in [{current}]")
-            sections[current][key] = _value(val, f"{where}: [{current}] {key}")
+            value = _value(val, f"{where}: [{current}] {key}")
+            if (current, key) in key_line:
+                repeats.setdefault((current, key), [key_line[current, key]]).append(lineno)
+            else:
+                key_line[current, key] = lineno
+                keys[key] = value
             continue
         if (body.startswith("{") and body.endswith("}")) or (
                 body.startswith("(") and body.endswith(")")):
             in_table = True
-            tables.setdefault(current, []).append(body)
+            rows.append(body)
             continue
         if in_table or _is_numeric_row(body):
-            tables.setdefault(current, []).append(body)
+            rows.append(body)
             continue
         hint = f" (bad key {key!r})" if eq else ""
         raise ValueError(f"{where}: [{current}] malformed line {line.strip()!r}{hint} (expected "
                          "KEY = VALUE, "
                          f"[SECTION], a row of numbers, or a table row after a {{header}})")
-    return TirFile(path, sections, tables)
+    tables = {k: v for k, v in tables.items() if v}
+    return TirFile(path, sections, tables, {k: tuple(v) for k, v in repeats.items()})
 
 
 # -- units -----------------------------------------------------------------------------------------
@@ -173,10 +196,9 @@ def unit_factors(tir: TirFile) -> dict:
     **Raises** ValueError naming the file, [UNITS], the entry and its value for a unit that
     cannot be converted.
     """
-    given = tir.sections.get("UNITS", {})
     out = {}
     for quantity, table in _UNITS.items():
-        name = given.get(quantity)
+        name = tir.get("UNITS", quantity)
         if name is None:
             out[quantity] = 1.0
             continue
