@@ -276,3 +276,39 @@ vx = [25.0]
         else:
             assert value == want, name
     assert rear["class"].endswith("MagicFormula")   # CommonRoad's own tire stays on the rear axle
+
+
+# -- files the TOML reader cannot take: one line from the CLI, never a traceback -------------------
+
+SWEEP = "\n[sweep.a]\nvx = [25.0]\n"
+
+UNREADABLE = {  # file name → (bytes, fragment of the one-line error)
+    "deep_arrays.toml": (("x = " + "[" * 100_000 + "]" * 100_000 + "\n").encode(),
+                         "nested too deeply"),
+    "deep_tables.toml": (("x = " + "{a = " * 5_000 + "1" + "}" * 5_000 + "\n").encode(),
+                         "nested too deeply"),
+    "latin1.toml": (("# a comment\n# another\ntitle = \"Caf\xe9\"\n" + BASE + SWEEP).encode("latin-1"),
+                    "latin1.toml: line 3: byte 0xe9 is not UTF-8"),
+    "digits.toml": ((BASE.replace("m = 2000.0", "m = " + "1" * 5_000) + SWEEP).encode(),
+                    "integer string conversion"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(UNREADABLE))
+def test_a_spec_the_toml_reader_cannot_take_is_one_cli_line(tmp_path, capsys, name):
+    from pendjax.cli import main
+
+    content, fragment = UNREADABLE[name]
+    (tmp_path / name).write_bytes(content)
+    code = main(["atlas", "build", str(tmp_path / name), "-o", str(tmp_path / "out.h5")])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and "Traceback" not in err, err[-2000:]
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pendjax: error: ") and fragment in lines[0], err
+    assert not (tmp_path / "out.h5").exists()
+
+
+def test_a_spec_text_nested_too_deeply_is_a_spec_error():
+    """The text of a spec stored in an atlas is parsed too: too deep is a SpecError there also."""
+    with pytest.raises(SpecError, match=r"stored\.toml: .*nested too deeply"):
+        parse_spec("x = " + "[" * 100_000 + "]" * 100_000, "stored.toml")

@@ -546,6 +546,21 @@ def _read_tire_files(tires: Mapping, source: str, given: Mapping | None) -> dict
     return out
 
 
+def read_toml(text: str, source: str = "<string>") -> dict:
+    """The table of TOML `text`; SpecError naming `source` for anything tomllib refuses: bad
+    syntax (with line and column), nesting too deep for the parser, an integer too long to
+    convert."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError(f"{source}: not valid TOML: {err}") from None
+    except RecursionError:
+        raise SpecError(f"{source}: not a usable spec: its arrays or tables are nested too deeply "
+                        "for the TOML reader") from None
+    except ValueError as err:  # e.g. an integer of more digits than Python converts
+        raise SpecError(f"{source}: not a usable spec: {err}") from None
+
+
 def spec_from_bundle(bundle: str, *, check_model: bool = False) -> AtlasSpec:
     """The `AtlasSpec` of `AtlasSpec.bundle()`'s text (on a worker process)."""
     data = json.loads(bundle)
@@ -562,10 +577,7 @@ def parse_spec(text: str, source: str = "<string>", *, check_model: bool = True,
     With `check_model`, the model is also built (so bad tire or vehicle values fail here) and every
     sweep's load shifts are checked against the vehicle's static axle loads.
     """
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise SpecError(f"{source}: not valid TOML: {err}") from err
+    raw = read_toml(text, source)
     _known(raw, "", ("title", "description", "vehicle", "tires", "grid", "numerics", "nominal",
                      "sweep"))
     if "vehicle" not in raw:
@@ -608,10 +620,16 @@ def _check_load_shift(model, sweep: Sweep) -> None:
 
 
 def load_spec(path, *, check_model: bool = True) -> AtlasSpec:
-    """Read and validate the spec file at `path` (see `parse_spec`)."""
+    """Read and validate the spec file at `path` (UTF-8 TOML; see `parse_spec`)."""
     path = pathlib.Path(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as err:
         raise SpecError(f"cannot read spec {str(path)!r}: {err.strerror or err}") from err
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw[:err.start].count(b"\n") + 1
+        raise SpecError(f"{path}: line {line}: byte {raw[err.start]:#04x} is not UTF-8 (a TOML "
+                        "spec must be UTF-8 text; save it as UTF-8)") from None
     return parse_spec(text, str(path), check_model=check_model)
