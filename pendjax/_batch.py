@@ -109,7 +109,8 @@ class Batched:
         self.kernel = kernel
         self.traced = eqx.debug.assert_max_traces(jax.vmap(kernel, in_axes=(None, 0, None)),
                                                   max_traces=None)
-        self.program = StoredProgram(self._sliced, f"{kernel.__module__}.{kernel.__qualname__}")
+        self.program = StoredProgram(self._sliced, f"{kernel.__module__}.{kernel.__qualname__}",
+                                     code=kernel)
         functools.update_wrapper(self, kernel)
 
     def _sliced(self, model, flat: Condition, options):

@@ -82,12 +82,91 @@ def test_cache_bound_reads_megabytes_and_names_a_bad_value(monkeypatch):
 
 def test_cli_names_a_bad_cache_bound_without_a_traceback(tmp_path):
     env = {**os.environ, "PENDJAX_CACHE_DIR": str(tmp_path / "cache"), "PENDJAX_CACHE_MAX_MB": "big"}
-    run = subprocess.run([sys.executable, "-m", "pendjax.cli", "atlas", "info", str(TINY)], env=env,
+    run = subprocess.run([sys.executable, "-m", "pendjax.cli", "atlas", "build", str(TINY)], env=env,
                          cwd=ROOT, capture_output=True, text=True)
     assert run.returncode == 2
     assert run.stderr.strip() == ("pendjax: error: PENDJAX_CACHE_MAX_MB must be a positive number of "
                                   "megabytes, got 'big'")
     assert not (tmp_path / "cache").exists()    # nothing was switched on
+
+
+def test_reading_an_atlas_never_touches_the_cache(tmp_path, monkeypatch, capsys):
+    """`atlas info` and `atlas query` need no compile cache: they neither make it nor wait for
+    its lock (a held lock used to hang them with no output)."""
+    from pendjax import cli
+
+    monkeypatch.setenv("PENDJAX_CACHE_DIR", str(tmp_path / "cache"))
+    missing = str(tmp_path / "missing.h5")
+    assert cli.main(["atlas", "info", missing]) == 2
+    assert cli.main(["atlas", "query", missing, "--beta-r", "0", "--r", "0"]) == 2
+    assert "Traceback" not in capsys.readouterr().err
+    assert not (tmp_path / "cache").exists()
+
+
+def _refused(caplog, fragment: str) -> None:
+    lines = [r.getMessage() for r in caplog.records if r.name == "pendjax.cache"]
+    assert any("not using the cache directory" in m and fragment in m for m in lines), lines
+
+
+def test_a_cache_others_may_write_to_is_not_used(tmp_path, monkeypatch, caplog):
+    """A cache holds files that run when loaded: one that other users may write is refused with
+    one warning, and nothing is switched on."""
+    if not hasattr(os, "getuid"):
+        pytest.skip("no POSIX owners and modes")
+    import jax
+
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    folder.chmod(0o777)
+    monkeypatch.setenv("PENDJAX_CACHE_DIR", str(folder))
+    before = jax.config.jax_compilation_cache_dir
+    assert cache.enable_compilation_cache() is None
+    _refused(caplog, "other users may write to it (mode 777")
+    assert jax.config.jax_compilation_cache_dir == before
+    assert list(folder.iterdir()) == []
+
+
+def test_a_cache_path_that_is_a_file_or_unwritable_is_named_not_raised(tmp_path, monkeypatch, caplog):
+    (tmp_path / "file").write_text("not a directory")
+    monkeypatch.setenv("PENDJAX_CACHE_DIR", str(tmp_path / "file"))
+    assert cache.enable_compilation_cache() is None
+    _refused(caplog, "it is not a directory")
+    monkeypatch.setenv("PENDJAX_CACHE_DIR", str(tmp_path / "file" / "below"))
+    assert cache.enable_compilation_cache() is None
+    _refused(caplog, "below")
+    if hasattr(os, "getuid") and os.getuid() != 0:          # root writes anywhere
+        (tmp_path / "ro").mkdir(mode=0o500)
+        monkeypatch.setenv("PENDJAX_CACHE_DIR", str(tmp_path / "ro"))
+        assert cache.enable_compilation_cache() is None
+        _refused(caplog, "not writable")
+
+
+HOLD_LOCK = """
+import sys, time, filelock
+lock = filelock.FileLock(sys.argv[1])
+lock.acquire()
+print("held", flush=True)
+time.sleep(120)
+"""
+
+
+def test_a_held_cache_lock_is_waited_for_with_a_message_and_a_bound(tmp_path, monkeypatch, caplog):
+    folder = tmp_path / "cache"
+    folder.mkdir(mode=0o700)
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(folder / ".lockfile")],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        monkeypatch.setenv("PENDJAX_CACHE_DIR", str(folder))
+        monkeypatch.setattr(cache, "LOCK_NOTICE_S", 0.2)
+        monkeypatch.setattr(cache, "LOCK_TIMEOUT_S", 1.0)
+        assert cache.enable_compilation_cache() is None
+    finally:
+        holder.kill()
+        holder.wait()
+    messages = [r.getMessage() for r in caplog.records if r.name == "pendjax.cache"]
+    assert any("waiting for the cache lock" in m for m in messages), messages
+    _refused(caplog, "its lock stayed held by another process")
 
 
 BOUNDED_COMPILE = """

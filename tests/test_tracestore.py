@@ -1,6 +1,14 @@
 """Stored traced programs (pendjax.tracestore): the same results as `jax.jit`, found again without
-tracing, one file per call signature, gradients through them, and files that are bad or keys that
-would not be stable never used."""
+tracing, one file per call signature, gradients through them, and files that are bad, planted or
+renamed, keys that would not be stable, and code the key cannot vouch for never used."""
+
+import json
+import logging
+import os
+import pickle
+import subprocess
+import sys
+import textwrap
 
 import equinox as eqx
 import jax
@@ -38,13 +46,16 @@ def _poly(x, c, *, order):
 
 
 @pytest.fixture
-def store(tmp_path):
+def store(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))   # the signing key's home
     yield tracestore.enable(tmp_path / "traces")
     tracestore.disable()
 
 
 def _program():
-    return tracestore.StoredProgram(_poly, "tests.poly", static_argnames=("order",))
+    """`_poly` stored; this file is declared as its source, so the key covers it."""
+    return tracestore.StoredProgram(_poly, "tests.poly", static_argnames=("order",),
+                                    sources=(__file__,))
 
 
 def _files(store):
@@ -137,7 +148,7 @@ def test_keys_that_differ_per_process_are_not_stored(store):
     def run(x, math):
         return math.sin(x)
 
-    p = tracestore.StoredProgram(run, "tests.math", static_argnames=("math",))
+    p = tracestore.StoredProgram(run, "tests.math", static_argnames=("math",), sources=(__file__,))
     x = jnp.linspace(0.0, 1.0, 5)
     own = MathOps(*(lambda v: jnp.sin(v) + 1.0,) * 6)          # prints with its address
     np.testing.assert_array_equal(p(x, math=own), jnp.sin(x) + 1.0)
@@ -170,7 +181,7 @@ def _replicated_sum(x):
 @pytest.mark.skipif(jax.local_device_count() < 2, reason="needs two devices")
 def test_programs_on_several_devices_mix_with_one_device_outputs(store):
     one = _program()
-    both = tracestore.StoredProgram(_replicated_sum, "tests.both")
+    both = tracestore.StoredProgram(_replicated_sum, "tests.both", sources=(__file__,))
     for _ in range(2):                                       # exported, then read afresh
         tracestore.disable()
         tracestore.enable(store)
@@ -194,3 +205,161 @@ def test_stable_region_from_stored_programs_equals_plain_jit(store):
     names = {name.split("-")[0] for name in _files(store)}
     assert {engine._prepare.program.name, queue._chunk.name, refine._level.name,
             engine._summarise.name} <= names
+
+
+# -- what the key cannot vouch for, and files it did not write -----------------------------------
+
+class Shift(eqx.Module):
+    """An argument class of this file: outside pendjax, so undeclared it is never stored."""
+
+    offset: jax.Array
+
+
+def _shifted(x, shift):
+    return x + shift.offset
+
+
+def test_definitions_outside_pendjax_and_its_sources_are_not_stored(store, caplog):
+    x = jnp.linspace(0.0, 1.0, 3)
+    undeclared = tracestore.StoredProgram(_shifted, "tests.shifted")
+    with caplog.at_level(logging.INFO, logger="pendjax.tracestore"):
+        for offset in (1.0, 2.0):
+            np.testing.assert_array_equal(undeclared(x, Shift(jnp.asarray(offset))), x + offset)
+        undeclared(x[:2], Shift(jnp.asarray(1.0)))           # another signature: no second line
+    assert _files(store) == []
+    lines = [r.getMessage() for r in caplog.records if "not stored" in r.getMessage()]
+    assert len(lines) == 1 and "test_tracestore._shifted" in lines[0]
+    # a JAX function over an argument class defined here: the class alone is foreign
+    caplog.clear()
+    leaves = tracestore.StoredProgram(jax.tree.leaves, "tests.leaves")
+    with caplog.at_level(logging.INFO, logger="pendjax.tracestore"):
+        assert float(leaves(Shift(jnp.asarray(1.0)))[0]) == 1.0
+    assert _files(store) == [] and "test_tracestore.Shift" in caplog.text
+    # declared, the file's bytes join the key and the program is stored
+    declared = tracestore.StoredProgram(_shifted, "tests.shifted", sources=(__file__,))
+    np.testing.assert_array_equal(declared(x, Shift(jnp.asarray(1.0))), x + 1.0)
+    assert len(_files(store)) == 1
+
+
+PLANTED = []  # what a planted pickle appends when it is loaded
+
+
+def _planted_payload():
+    return PLANTED.append, ("ran",)
+
+
+class _Planted:
+    def __reduce__(self):
+        return _planted_payload()
+
+
+def test_a_planted_file_is_never_unpickled(store):
+    x, c = jnp.linspace(-1.0, 1.0, 5), jnp.ones(3)
+    p = _program()
+    leaves, tree = jax.tree_util.tree_flatten((x, c))
+    avals = tuple(tracestore._aval(leaf) for leaf in leaves)
+    path = p.path(tree, avals, (("order", 3),))
+    path.write_bytes(pickle.dumps(_Planted()))               # an unsigned file at the right name
+    PLANTED.clear()
+    out = p(x, c, order=3)
+    assert PLANTED == []                                     # never loaded
+    np.testing.assert_allclose(out.value, 1.0 + x + x**2, rtol=1e-14)
+    data = path.read_bytes()                                 # replaced by a signed one
+    assert data.startswith(tracestore.MAGIC)
+    forged = data[:-1] + bytes([data[-1] ^ 1])               # one flipped bit: refused
+    path.write_bytes(forged)
+    TRACES.clear()
+    np.testing.assert_allclose(_program()(x, c, order=3).value, out.value, rtol=0)
+    assert TRACES == [3]                                     # traced afresh, not loaded
+
+
+def test_a_file_renamed_to_another_calls_name_is_not_used(store):
+    x, c = jnp.linspace(-1.0, 1.0, 5), jnp.array([1.0, 2.0, 3.0])
+    p = _program()
+    p(x, c, order=2)
+    p(x, c, order=3)
+    two, three = (store / name for name in _files(store))
+    a, b = two.read_bytes(), three.read_bytes()
+    two.write_bytes(b)                                       # swapped: each signed for the other
+    three.write_bytes(a)
+    TRACES.clear()
+    fresh = _program()
+    np.testing.assert_allclose(fresh(x, c, order=2).value, 1.0 + 2.0 * x, rtol=1e-14)
+    np.testing.assert_allclose(fresh(x, c, order=3).value, 1.0 + 2.0 * x + 3.0 * x**2, rtol=1e-14)
+    assert sorted(TRACES) == [2, 3]                          # both traced again
+
+
+def test_the_signing_key_is_private_or_the_store_stays_off(tmp_path, monkeypatch, caplog):
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    tracestore.disable()
+    assert tracestore.enable(tmp_path / "traces") == tmp_path / "traces"
+    key = tracestore.key_path()
+    assert key.parent == tmp_path / "state" / "pendjax" and len(key.read_bytes()) == 32
+    if hasattr(os, "getuid"):
+        assert key.stat().st_mode & 0o777 == 0o600
+        tracestore.disable()
+        key.chmod(0o644)                                     # readable by others: not a secret
+        with caplog.at_level(logging.WARNING, logger="pendjax.tracestore"):
+            assert tracestore.enable(tmp_path / "traces") is None
+        assert "chmod 600" in caplog.text
+        out = _program()(jnp.ones(2), jnp.ones(2), order=2)  # plain jit, nothing written
+        np.testing.assert_array_equal(out.value, [2.0, 2.0])
+        assert _files(tmp_path / "traces") == []
+    tracestore.disable()
+
+
+USER_TIRE = """
+import pendjax as pj
+from pendjax.fastmath import EXACT
+
+
+class UserTire(pj.tires.AbstractTire):
+    stiffness: float = 12.0
+
+    def forces(self, alpha, slip, Fz, vx, math=EXACT):
+        Fy = FACTOR * Fz * math.sin(math.atan(self.stiffness * alpha))
+        return 0.0 * Fy, Fy
+"""
+
+EIGENVALUES = """
+import json
+import jax
+jax.config.update("jax_enable_x64", True)
+import numpy as np
+import pendjax as pj
+from pendjax.cache import enable_compilation_cache
+import user_tire
+
+enable_compilation_cache()
+vehicle = pj.Vehicle(m=1500.0, Iz=2500.0, lf=1.2, lr=1.4, h=0.5)
+tire = user_tire.UserTire()
+model = pj.RearSlipModel(vehicle=vehicle, front=tire, rear=tire)
+eq = pj.equilibria(model, pj.Condition(delta=0.02, vx=20.0))
+kinds, eigvals = np.asarray(eq.kind), np.asarray(eq.eigvals)
+print(json.dumps([eigvals[k].real.tolist() for k in range(kinds.size) if kinds[k] == int(pj.STABLE)]))
+"""
+
+
+@pytest.mark.slow
+def test_a_user_tire_edited_between_two_processes_is_never_answered_stale(tmp_path):
+    """The issue's case: with the persistent caches on, a user's tire whose `forces` is edited
+    between two runs (same class name, a factor halved) gets the edited code's equilibria."""
+    (tmp_path / "run.py").write_text(textwrap.dedent(EIGENVALUES))
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_", "PENDJAX_"))}
+    env.update(PYTHONPATH=str(tmp_path), XDG_STATE_HOME=str(tmp_path / "state"))
+
+    def run(factor: float, cache: str):
+        (tmp_path / "user_tire.py").write_text(f"FACTOR = {factor!r}\n" + USER_TIRE)
+        done = subprocess.run([sys.executable, str(tmp_path / "run.py")], capture_output=True,
+                              text=True, env={**env, "PENDJAX_CACHE_DIR": cache}, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr[-3000:]
+        return json.loads(done.stdout.splitlines()[-1])
+
+    cache = str(tmp_path / "cache")
+    first = run(1.0, cache)
+    edited = run(0.5, cache)                                 # same class name, forces halved
+    plain = run(0.5, "off")
+    assert first and np.allclose(edited, plain, rtol=1e-12)
+    # halving the tire halves the linear dynamics' stiffness terms: the eigenvalues move
+    assert not np.allclose(edited, first, rtol=1e-3)
+    assert (tmp_path / "cache").is_dir()                     # the caches were on
