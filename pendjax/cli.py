@@ -505,6 +505,12 @@ def _error(message: str) -> None:
     print(f"pendjax: error: {' '.join(message.split())}", file=sys.stderr)
 
 
+def _compiles(args) -> bool:
+    """Whether the command compiles region programs (so wants the persistent caches): a build,
+    or a live explorer."""
+    return args.func is run_build or (args.func is run_explore and args.live)
+
+
 def main(argv=None) -> int:
     """Run the `pendjax` command; returns the exit status."""
     args = make_parser().parse_args(argv)
@@ -513,7 +519,8 @@ def main(argv=None) -> int:
     from .cache import enable_compilation_cache
 
     try:
-        enable_compilation_cache()  # a per-user persistent cache (pendjax.cache): compile once
+        if _compiles(args):  # reading or querying an atlas needs no cache and never waits for it
+            enable_compilation_cache()  # a per-user persistent cache (pendjax.cache): compile once
     except ValueError as err:  # PENDJAX_CACHE_MAX_MB is not a size
         _error(str(err))
         return EXIT_USAGE
