@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
+from pendjax.atlas import integrity
 from pendjax.atlas.errors import AtlasError
 from pendjax.atlas.lookup import Lookup
 from pendjax.atlas.query import Atlas
@@ -38,10 +39,14 @@ def zero_bytes(path, dataset: str, offset: int = 0, count: int = 2) -> None:
 
 
 def replace(path, dataset: str, data) -> None:
-    """Put `data` in place of `dataset` (with a checksum, so only the layout is wrong)."""
+    """Put `data` in place of `dataset` with its attributes (with checksums of both, so only the
+    layout is wrong)."""
     with h5py.File(path, "r+") as f:
+        attrs = {k: v for k, v in f[dataset].attrs.items() if k not in integrity.UNSEALED}
         del f[dataset]
-        f.create_dataset(dataset, data=data, fletcher32=True)
+        new = f.create_dataset(dataset, data=data, fletcher32=True)
+        new.attrs.update(attrs)
+        integrity.seal(new)
 
 
 def delete(path, dataset: str) -> None:
@@ -69,7 +74,7 @@ def assert_refused(path, match: str, capsys) -> None:
 
 def test_the_good_file_reads(good, capsys):
     assert main(["atlas", "info", str(good)]) == 0
-    assert "pendjax-atlas v3, complete" in capsys.readouterr().out
+    assert "pendjax-atlas v4, complete" in capsys.readouterr().out
 
 
 def test_zeroed_bytes_of_a_dataset_fail_its_checksum(good, tmp_path, capsys):

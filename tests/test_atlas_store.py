@@ -18,12 +18,12 @@ from hypothesis import strategies as st
 
 import pendjax as pj
 from pendjax.atlas import build as atlas_build
-from pendjax.atlas import provenance, store
+from pendjax.atlas import integrity, provenance, store
 from pendjax.atlas.spec import load_spec
 from pendjax.atlas.lookup import Lookup
 from pendjax.atlas.report import steering_closure
 from pendjax.cli import main
-from pendjax.conventions import NO_SLOT, EquilibriumKind
+from pendjax.conventions import NO_SLOT, ContinuationEvent, EquilibriumKind
 from test_lookup import random_full_queries, write_synthetic
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -32,28 +32,47 @@ INTERVALS = 2
 
 
 def fake(task, spec, rng):
-    """Arrays of the right shapes and dtypes for one chunk (values drawn from `rng`)."""
+    """Arrays of the right shapes and dtypes for one chunk (values drawn from `rng`), consistent
+    as a build's are (`integrity.check_invariants`): counts from the labels, 0 to 3 ascending
+    intervals per column (the first `INTERVALS` stored, NaN in column 0), `exists` and `primary`
+    from the equilibrium kinds (the first condition: an empty slot, no primary), δ_c NaN where
+    its reason is not a saddle-node (the first condition: δ_c found, δ_c(-) not)."""
     nb, nr = spec.grid.beta_r[2], spec.grid.r[2]
     n = task.size
     if task.job == "critical":
-        return {"delta_c": rng.uniform(0, 0.1, n), "delta_c_neg": rng.uniform(-0.1, 0, n)}
-    r_lo = rng.uniform(-1, 0, (n, nb))
-    r_lo[:, 0] = np.nan
+        out = {}
+        for name, sign in (("delta_c", 1), ("delta_c_neg", -1)):
+            reason = rng.choice(list(ContinuationEvent), n).astype(np.int8)
+            reason[0] = ContinuationEvent.SADDLE_NODE if sign > 0 else ContinuationEvent.NO_FOLD
+            out[name] = np.where(reason == ContinuationEvent.SADDLE_NODE,
+                                 sign * rng.uniform(0.01, 0.1, n), np.nan)
+            out[f"{name}_reason"] = reason
+        return out
     labels = rng.integers(-2, SLOTS, (n, nb, nr)).astype(np.int8)
+    count = rng.integers(0, 4, (n, nb))
+    count[:, 0] = 0
+    edges = np.sort(rng.uniform(-1, 1, (n, nb, 6)), axis=-1)
+    held = np.arange(INTERVALS) < np.minimum(count, INTERVALS)[..., None]
+    lo, hi = np.where(held, edges[..., 0:2 * INTERVALS:2], np.nan), \
+        np.where(held, edges[..., 1:2 * INTERVALS:2], np.nan)
+    some = count > 0
+    kind = rng.choice(list(EquilibriumKind), (n, SLOTS)).astype(np.int8)  # NONE: empty slot
+    kind[0] = [EquilibriumKind.SADDLE, EquilibriumKind.NONE, EquilibriumKind.UNSTABLE]
+    stable = kind == EquilibriumKind.STABLE
+    undecided = store.undecided_per_column(labels)
     return {
         "labels": labels,
-        "r_lo": r_lo, "r_hi": rng.uniform(0, 1, (n, nb)),
-        "interval_lo": rng.uniform(-1, 0, (n, nb, INTERVALS)),
-        "interval_hi": rng.uniform(0, 1, (n, nb, INTERVALS)),
-        "n_intervals": rng.integers(0, 4, (n, nb)).astype(np.int16),
-        "n_undecided_column": store.undecided_per_column(labels),
-        "multi_interval": rng.integers(0, 2, (n, nb)).astype(np.int8),
-        "area": rng.uniform(0, 3, n), "exists": rng.integers(0, 2, n).astype(np.int8),
-        "primary": np.r_[NO_SLOT, rng.integers(0, SLOTS, n - 1)].astype(np.int8),
-        "n_stable": rng.integers(0, 99, n), "n_diverged": rng.integers(0, 99, n),
-        "n_undecided": rng.integers(0, 9, n),
+        "r_lo": np.where(some, edges[..., 0], np.nan), "r_hi": np.where(some, edges[..., -1], np.nan),
+        "interval_lo": lo, "interval_hi": hi,
+        "n_intervals": count.astype(np.int16),
+        "n_undecided_column": undecided,
+        "multi_interval": (count > 1).astype(np.int8),
+        "area": rng.uniform(0, 3, n), "exists": stable.any(-1).astype(np.int8),
+        "primary": np.where(stable.any(-1), np.argmax(stable, -1), NO_SLOT).astype(np.int8),
+        "n_stable": (labels >= 0).sum((1, 2)), "n_diverged": (labels == -1).sum((1, 2)),
+        "n_undecided": undecided.sum(-1),
         "eq_beta_r": rng.normal(size=(n, SLOTS)), "eq_r": rng.normal(size=(n, SLOTS)),
-        "eq_kind": rng.choice(list(EquilibriumKind), (n, SLOTS)).astype(np.int8),  # NONE: empty
+        "eq_kind": kind,
         "eq_eig_re": rng.normal(size=(n, SLOTS, 2)), "eq_eig_im": rng.normal(size=(n, SLOTS, 2)),
     }
 
@@ -126,7 +145,7 @@ def test_xarray_opens_each_sweep_with_named_dimensions_and_units(fake_atlas):
     np.testing.assert_array_equal(ds.eq_kind.attrs["flag_values"], [0, 1, 2, NO_SLOT])
     root = xr.open_dataset(path, engine="h5netcdf")
     assert root.attrs["format"] == store.FORMAT and root.attrs["complete"] == 1
-    assert root.attrs["format_version"] == store.FORMAT_VERSION == 3
+    assert root.attrs["format_version"] == store.FORMAT_VERSION == 4
 
 
 def test_xarray_datatree_shows_documented_decoded_variables_and_the_model(fake_atlas):
@@ -216,9 +235,8 @@ def test_second_writer_is_locked_out(tmp_path):
             writer.finish(tmp_path / "x.h5")
     with pytest.raises(store.AtlasError, match="was started from a different spec"):
         store.AtlasWriter.resume(part, spec_sha256="0" * 64)
-    with h5py.File(part, "r+") as f:  # a build interrupted before an upgrade of pendjax
-        f.attrs["format_version"] = 2
-    with pytest.raises(store.AtlasError, match="format version 2; this one writes 3: rebuild"):
+    as_older(part, 2)  # a build interrupted before an upgrade of pendjax
+    with pytest.raises(store.AtlasError, match="format version 2; this one writes 4: rebuild"):
         store.AtlasWriter.resume(part, spec_sha256=spec.sha256)
 
 
@@ -274,7 +292,22 @@ def test_cli_info_describes_axes_completeness_and_area_table(fake_atlas, capsys)
     assert "(1 of the 2 delta nodes shown, spread over the axis; --rows 2 shows all)" in capsys.readouterr().out
 
 
-# -- format version 1 ------------------------------------------------------------------------------
+# -- older format versions -------------------------------------------------------------------------
+
+
+def as_older(path, version: int) -> None:
+    """Mark an atlas as written in an older format `version` and drop what version 4 added:
+    the attribute checksums and the δ_c reasons."""
+    with h5py.File(path, "r+") as f:
+        f.attrs["format_version"] = version
+        objects = [f]
+        f.visititems(lambda name, obj: objects.append(obj))
+        for obj in objects:
+            obj.attrs.pop(integrity.ATTRIBUTES_SHA256, None)
+        for name in str(f.attrs["sweeps"]).split():
+            for var in [k for k, v in store.VARIABLES.items() if v.since == 4 and k in f[name]]:
+                del f[name][var]
+
 
 V1_LONG_NAMES = {"eq_kind": "equilibrium type: 0 stable, 1 saddle, 2 unstable, -1 empty slot",
                  "primary": "slot of the primary stable equilibrium (-1: none)"}
@@ -282,11 +315,11 @@ V1_LONG_NAMES = {"eq_kind": "equilibrium type: 0 stable, 1 saddle, 2 unstable, -
 
 
 def as_format_v1(path) -> None:
-    """Rewrite a version 3 atlas in place into what version 1 wrote: format_version 1, no
+    """Rewrite a version 4 atlas in place into what version 1 wrote: format_version 1, no
     version 3 variables (intervals, UNDECIDED per column), −1 for an empty slot in `eq_kind` and
     for no primary equilibrium, version 1's attributes."""
+    as_older(path, 1)
     with h5py.File(path, "r+") as f:
-        f.attrs["format_version"] = 1
         for name in str(f.attrs["sweeps"]).split():
             for var in [k for k, v in store.VARIABLES.items() if v.since == 3] + ["interval"]:
                 del f[name][var]
@@ -307,9 +340,9 @@ def test_format_v1_file_reads_and_prints_as_v2(tmp_path, fake_atlas, capsys):
             assert np.any(raw[name]["eq_kind"][...] == -1)
             assert np.any(raw[name]["primary"][...] == -1)
     with store.open_atlas(fake_atlas[0]) as new, store.open_atlas(v1) as old:
-        assert (new.format_version, old.format_version) == (3, 1)
+        assert (new.format_version, old.format_version) == (4, 1)
         for name in new.sweeps:
-            for var in set(new[name].variables) - {k for k, v in store.VARIABLES.items() if v.since == 3}:
+            for var in set(new[name].variables) - {k for k, v in store.VARIABLES.items() if v.since > 1}:
                 np.testing.assert_array_equal(old[name].read(var), new[name].read(var), err_msg=var)
                 assert old[name].read(var).dtype == new[name].read(var).dtype
             first = (0,) * len(old[name].dims)  # a condition without primary (see `fake`)
@@ -319,11 +352,15 @@ def test_format_v1_file_reads_and_prints_as_v2(tmp_path, fake_atlas, capsys):
     for path in (fake_atlas[0], v1):
         assert main(["atlas", "info", str(path)]) == 0
         printed.append(capsys.readouterr().out.splitlines())
-    assert "pendjax-atlas v1, complete" in printed[1][0] and printed[1][1:] == printed[0][1:]
+    assert "pendjax-atlas v1, complete" in printed[1][0] and "not checksummed" in printed[1][0]
+    reasons = lambda line: re.sub(r" \(.*\)$", "", line) if "delta_c" in line else line
+    assert list(map(reasons, printed[1][1:])) == list(map(reasons, printed[0][1:]))
+    assert "  delta_c(-) = nan rad (reason not stored)" in printed[1]
     # the version 3 variables are derived: the envelope as one interval, UNDECIDED per column
     with store.open_atlas(v1) as old:
         s = old["delta"]
-        assert s.intervals == 1 and s.variables == tuple(store.VARIABLES)
+        assert s.intervals == 1
+        assert s.variables == tuple(k for k, v in store.VARIABLES.items() if v.since < 4)
         np.testing.assert_array_equal(s.read("interval_lo")[..., 0], s.read("r_lo"))
         np.testing.assert_array_equal(s.read("n_intervals"), np.isfinite(s.read("r_lo")))
         np.testing.assert_array_equal(s.read("n_undecided_column"),
@@ -331,7 +368,7 @@ def test_format_v1_file_reads_and_prints_as_v2(tmp_path, fake_atlas, capsys):
 
 
 def test_format_v1_file_classifies_identically(tmp_path):
-    new = write_synthetic(tmp_path / "v3.h5")
+    new = write_synthetic(tmp_path / "v4.h5")
     v1 = tmp_path / "v1.h5"
     v1.write_bytes(new.read_bytes())
     as_format_v1(v1)
@@ -344,12 +381,12 @@ def test_format_v1_file_classifies_identically(tmp_path):
 
 
 def test_newer_format_version_is_refused(tmp_path, fake_atlas):
-    newer = tmp_path / "v4.h5"
+    newer = tmp_path / "v5.h5"
     newer.write_bytes(fake_atlas[0].read_bytes())
     with h5py.File(newer, "r+") as f:
-        f.attrs["format_version"] = 4
-    with pytest.raises(store.AtlasError, match=r"format version 4 is not supported by this pendjax "
-                       r"\(reads versions 1 to 3\)"):
+        f.attrs["format_version"] = 5
+    with pytest.raises(store.AtlasError, match=r"format version 5 is not supported by this pendjax "
+                       r"\(reads versions 1 to 4\)"):
         store.open_atlas(newer)
 
 

@@ -178,14 +178,18 @@ def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
 
 
 def _critical_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
-    from ..critical import critical_steering
+    """δ_c on both sides (rad) and how each continuation ended (`ContinuationEvent` codes)."""
+    from ..critical import critical_steering_info
     from ..options import ContinuationOptions
     from ..region import traced_once
 
     options = ContinuationOptions(window=spec.grid.window)
     dtype, model = spec.numerics.dtype, traced_once(model)
-    return {side_name: np.asarray(critical_steering(model, cond, options, side=side, dtype=dtype))
-            for side_name, side in (("delta_c", 1), ("delta_c_neg", -1))}
+    out = {}
+    for name, side in (("delta_c", 1), ("delta_c_neg", -1)):
+        info = critical_steering_info(model, cond, options, side=side, dtype=dtype)
+        out[name], out[f"{name}_reason"] = np.asarray(info.delta_c), np.asarray(info.event, np.int8)
+    return out
 
 
 def tire_files(spec: AtlasSpec) -> dict[str, str]:

@@ -11,14 +11,19 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..conventions import ContinuationEvent
+
 
 def describe(atlas, rows: int = 12) -> str:
     """The description of an open `AtlasFile`, with at most `rows` rows per table."""
     a = atlas.attrs
     done, total = atlas.progress()
     size = atlas.path.stat().st_size / 1e6
+    checked = "" if atlas.attributes_checked else " (attributes not checksummed: written " \
+        "before format version 4)"
     lines = [f"{atlas.path}: {a['format']} v{a['format_version']}, "
-             f"{'complete' if atlas.complete else f'INCOMPLETE ({done}/{total})'}, {size:.2f} MB",
+             f"{'complete' if atlas.complete else f'INCOMPLETE ({done}/{total})'}, {size:.2f} MB"
+             + checked,
              f"created {a.get('created', '?')}, completed {a.get('completed') or '-'}; "
              + ", ".join(f"{k} {v}" for k, v in atlas.versions.items()),
              f"spec {a.get('spec_source', '?')} (sha256 {str(a.get('spec_sha256', ''))[:12]}…)"]
@@ -63,11 +68,48 @@ def _sweep(s, rows: int) -> list[str]:
     lines.append(f"  stable equilibrium exists at {int(exists.sum())}/{exists.size} conditions; "
                  f"area {_fmt(np.nanmin(area))}…{_fmt(np.nanmax(area))}{_unit(s, 'area')}; "
                  f"{int(undecided.sum())} undecided grid points")
-    if "delta_c" in s.variables and s.read("delta_c").size == 1:
-        lines.append(f"  delta_c = {_fmt(float(s.read('delta_c').flat[0]))}{_unit(s, 'delta_c')}, "
-                     f"delta_c(-) = {_fmt(float(s.read('delta_c_neg').flat[0]))}"
-                     f"{_unit(s, 'delta_c_neg')}")
+    if "delta_c" in s.variables:
+        lines += [f"  {_critical_text(s, name)}" for name in ("delta_c", "delta_c_neg")]
     return lines + _table(s, area, exists, undecided, rows)
+
+
+REASONS = {ContinuationEvent.SADDLE_NODE: "saddle-node found",
+           ContinuationEvent.NO_FOLD: "no fold up to delta_max or the window's edge",
+           ContinuationEvent.OTHER_EVENT: "the branch lost stability another way first (Hopf) "
+                                          "or is not stable at delta = 0",
+           ContinuationEvent.FAILED: "the continuation did not converge"}
+"""Why a δ_c is what it is, in words, per stored `delta_c_reason` code."""
+
+REASON_NOT_STORED = "reason not stored"
+"""What `atlas info` says of a NaN δ_c of an atlas older than format version 4."""
+
+
+def reason_counts(s, name: str) -> dict[str, int] | None:
+    """`ContinuationEvent` name (lower case) → conditions of the sweep `s` whose δ_c `name`
+    ("delta_c" or "delta_c_neg") ended so; None where the atlas stores no reason."""
+    if f"{name}_reason" not in s.variables:
+        return None
+    codes = s.read(f"{name}_reason")
+    return {e.name.lower(): int(np.count_nonzero(codes == e)) for e in ContinuationEvent
+            if np.any(codes == e)}
+
+
+def _critical_text(s, name: str) -> str:
+    """One line on a sweep's δ_c (`name`): its value where one condition, else how many were
+    found, and why the others are NaN (their `ContinuationEvent`s)."""
+    values = s.read(name)
+    label = "delta_c" if name == "delta_c" else "delta_c(-)"
+    found = int(np.isfinite(values).sum())
+    head = (f"{label} = {_fmt(float(values.flat[0]))}{_unit(s, name)}" if values.size == 1
+            else f"{label} found at {found}/{values.size} conditions")
+    if found == values.size:
+        return head
+    counts = reason_counts(s, name)
+    if counts is None:
+        return f"{head} ({REASON_NOT_STORED})"
+    why = [(REASONS[ContinuationEvent[k.upper()]], n) for k, n in counts.items()
+           if k != "saddle_node"]
+    return f"{head} ({'; '.join(text if values.size == 1 else f'{text}: {n}' for text, n in why)})"
 
 
 def _table(s, area, exists, undecided, rows: int) -> list[str]:
@@ -183,6 +225,8 @@ def sweep_json(s) -> dict:
     }
     for name in ("delta_c", "delta_c_neg"):
         out[name] = _stats(s.read(name), s.units(name)) if name in s.variables else None
+        if out[name] is not None:
+            out[name]["reasons"] = reason_counts(s, name)
     return out
 
 
@@ -196,8 +240,11 @@ def describe_json(atlas) -> dict:
     `values`, `tied_to` for a tied axis), `grid` (`beta_r`, `r`: `units`, `size`, `min`, `max`),
     `counts` (conditions with a stable equilibrium; stable, diverged and undecided grid points;
     columns with several stable intervals), `area`, `delta_c`, `delta_c_neg` (`units`, `count`
-    of finite values `of` all, `min`, `max`, `mean`; None where not stored). Non-finite numbers
-    are null.
+    of finite values `of` all, `min`, `max`, `mean`, and for δ_c `reasons`: how many conditions'
+    continuations ended in each `ContinuationEvent`, by its lower-case name, `saddle_node` the
+    ones found, null where the atlas stores no reason (format version < 4); None where δ_c is not
+    stored), `attributes_checked` (whether the file's attributes carry verified checksums).
+    Non-finite numbers are null.
     """
     a = atlas.attrs
     done, total = atlas.progress()
@@ -205,6 +252,7 @@ def describe_json(atlas) -> dict:
         "schema": JSON_SCHEMA, "file": str(atlas.path), "size_bytes": atlas.path.stat().st_size,
         "format": a["format"], "format_version": int(a["format_version"]),
         "complete": bool(atlas.complete), "conditions_written": done, "conditions_total": total,
+        "attributes_checked": bool(atlas.attributes_checked),
         "title": str(a.get("title", "")), "created": a.get("created"),
         "completed": a.get("completed") or None,
         "spec": {"source": a.get("spec_source"), "sha256": a.get("spec_sha256")},

@@ -30,17 +30,19 @@ import numpy as np
 
 from .. import conventions as cv
 from ..conventions import NO_SLOT, EquilibriumKind, Outcome
-from . import provenance
+from . import integrity, provenance
 from .errors import AtlasError
 
 FORMAT = "pendjax-atlas"
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 """Root attributes `format` and `format_version`: readers refuse other names and newer versions.
 Version 2 marks an empty slot (`eq_kind`) and no primary equilibrium (`primary`) with `NO_SLOT`
 (−4); version 1 marked both with −1 (`V1_NO_SLOT`). Version 3 adds the stable intervals of each
 column (`interval_lo`, `interval_hi`, `n_intervals`), its UNDECIDED count (`n_undecided_column`),
 Fletcher-32 checksums on every dataset and the CF and provenance attributes; `SweepData.read`
-derives the new variables of an older file (`_derived`)."""
+derives the new variables of an older file (`_derived`). Version 4 adds a checksum of the
+attributes of every object (`integrity.ATTRIBUTES_SHA256`) and why each δ_c is NaN
+(`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason)."""
 
 LIBVER = ("v110", "v110")
 """HDF5 object formats of the files written (HDF5 ≥ 1.10 reads them): their object headers and
@@ -56,6 +58,9 @@ REFERENCES = ("J. Yi, J. Li, J. Lu, Z. Liu, \"On the Stability and Agility of Ag
 V1_NO_SLOT = -1
 """Format version 1's code of an empty slot in `eq_kind` and of no primary equilibrium in
 `primary`; `SweepData.read` translates it to `NO_SLOT`, so a version 1 file reads as version 2."""
+
+_DERIVED = ("interval_lo", "interval_hi", "n_intervals", "n_undecided_column")
+"""The version 3 variables `SweepData.read` derives for an older file (`SweepData._derived`)."""
 
 _SLOT_CODED = ("eq_kind", "primary")
 """The variables whose "no slot" code changed from `V1_NO_SLOT` (version 1) to `NO_SLOT`."""
@@ -76,7 +81,7 @@ class Var:
     - `flags`: the codes of the variable, written as CF `flag_values`/`flag_meanings`: a code
       enumeration, or (value, meaning) pairs; `slots`: the slot indices 0..K−1 are codes too.
     - `since`: the format version that introduced the variable (older files: `SweepData.read`
-      derives it, see `_derived`).
+      derives those of `_DERIVED`; the others an older file does not have).
     """
 
     dims: str
@@ -97,6 +102,13 @@ def _codes(*members) -> str:
 
 _MASK = ((0, "no"), (1, "yes"))
 """The codes of a 0/1 variable."""
+
+_REASON_FLAGS = (*((int(e), e.name.lower()) for e in cv.ContinuationEvent),
+                 (int(Outcome.NOT_COMPUTED), "not_computed"))
+"""The codes of `delta_c_reason`: a `ContinuationEvent`, or not computed (the fill value)."""
+_REASONS = ("0 saddle_node (delta_c found), 1 no_fold (none up to delta_max or the window's "
+            "edge), 2 other_event (the branch lost stability another way first, e.g. Hopf, or is "
+            "not stable at delta = 0), 3 failed (the continuation did not converge)")
 
 VARIABLES: Mapping[str, Var] = {
     "labels": Var("cond+grid", "i1", Outcome.NOT_COMPUTED, "1",
@@ -144,6 +156,12 @@ VARIABLES: Mapping[str, Var] = {
                    "critical"),
     "delta_c_neg": Var("reduced", "f", np.nan, cv.DELTA.units,
                        "critical steering angle delta_c(-) < 0 (NaN: none)", "critical"),
+    "delta_c_reason": Var("reduced", "i1", Outcome.NOT_COMPUTED, "1",
+                          f"how the continuation towards delta_c > 0 ended: {_REASONS}",
+                          "critical", flags=_REASON_FLAGS, since=4),
+    "delta_c_neg_reason": Var("reduced", "i1", Outcome.NOT_COMPUTED, "1",
+                              f"how the continuation towards delta_c(-) < 0 ended: {_REASONS}",
+                              "critical", flags=_REASON_FLAGS, since=4),
     "critical_done": Var("reduced", "i1", 0, "1", "1 where delta_c has been written", "critical",
                          flags=_MASK),
 }
@@ -318,6 +336,8 @@ def _create_group(f: h5py.File, layout: GroupLayout, intervals: int) -> None:
         coords = [a.name for a in layout.tied if a.along in dims]
         if coords:
             d.attrs["coordinates"] = " ".join(coords)
+    for obj in (g, *g.values()):  # every attribute written, scales attached
+        integrity.seal(obj)
 
 
 # -- writing ---------------------------------------------------------------------------------------
@@ -507,6 +527,7 @@ class AtlasWriter(_Closing):
                     f.attrs.update(provenance.model_attributes(model))
                 for k, v in attrs.items():
                     f.attrs[k] = v
+                integrity.seal(f)
                 for layout in layouts:
                     _create_group(f, layout, intervals)
             kill_point("header")
@@ -680,9 +701,28 @@ def _text(value) -> str:
     return value.decode(errors="replace") if isinstance(value, bytes) else str(value)
 
 
-def _open_checked(path) -> h5py.File:
+ROOT_TEXT = ("Conventions", "title", "source", "references", "history", "created", "completed",
+             "spec", "spec_sha256", "spec_source", "tire_files", "sweeps", "pendjax_version",
+             *provenance.PARTS)
+"""The root attributes that are text (and every `version_<package>`); `complete` is 0 or 1."""
+
+
+def _root_attributes(f: h5py.File, version: int) -> tuple[dict, bool]:
+    """(the root attributes, type-checked: text as `str`, `format_version` and `complete` as
+    `int`; whether their checksum was verified, which every version 4 file has)."""
+    checked = integrity.verify(f, required=version >= 4)
+    attrs = {k: (_text(v) if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    for key in attrs:
+        if key in ROOT_TEXT or key.startswith("version_"):
+            attrs[key] = integrity.text(f.attrs, key)
+    attrs["format_version"] = version
+    attrs["complete"] = integrity.integer(f.attrs, "complete", 0, allowed=(0, 1))
+    return attrs, checked
+
+
+def _open_checked(path, attributes: list | None = None) -> h5py.File:
     """Open `path` read-only and check that it is a pendjax atlas (complete or not) whose layout
-    is sound (`check_layout`)."""
+    is sound (`check_layout`); `attributes`, if given, receives `_root_attributes`."""
     path = pathlib.Path(path)
     if not path.exists():
         raise AtlasError(f"{path}: no such file")
@@ -696,13 +736,22 @@ def _open_checked(path) -> h5py.File:
         if isinstance(fmt, bytes):
             fmt = fmt.decode(errors="replace")
         if fmt != FORMAT:
-            raise AtlasError(f"{path}: not a pendjax atlas (root attribute 'format' is {fmt!r}, "
-                             f"expected {FORMAT!r})")
-        version = int(f.attrs.get("format_version", -1))
+            raise AtlasError(f"{path}: not a pendjax atlas (root attribute 'format' is "
+                             f"{integrity.shown(fmt)}, expected {FORMAT!r})")
+        try:
+            version = integrity.integer(f.attrs, "format_version", -1)
+        except integrity.Invalid as err:
+            raise AtlasError(f"{path}: damaged atlas, root: {err}") from None
         if not 1 <= version <= FORMAT_VERSION:
             raise AtlasError(f"{path}: atlas format version {version} is not supported by this "
                              f"pendjax (reads versions 1 to {FORMAT_VERSION})")
-        check_layout(f, path, version)
+        try:
+            attrs = _root_attributes(f, version)
+        except integrity.Invalid as err:
+            raise AtlasError(f"{path}: damaged atlas, root: {err}") from None
+        check_layout(f, path, version, complete=attrs[0]["complete"] == 1)
+        if attributes is not None:
+            attributes[:] = attrs
     except AtlasError:
         f.close()
         raise
@@ -715,34 +764,44 @@ def _open_checked(path) -> h5py.File:
 # -- the layout check ------------------------------------------------------------------------------
 
 
-def check_layout(f: h5py.File, path, version: int) -> None:
-    """Check every sweep group of an open atlas of format `version` against the schema: the
-    condition and grid axes (float, 1-D, finite, strictly increasing, their units), the tied and
-    index axes, every variable's presence, shape, dtype and units, and the codes of the coded
-    ones; in version 3 also that every dataset carries its Fletcher-32 checksum. Every dataset
-    but the grid `labels` is read, so HDF5 verifies its checksum now (`labels`, which no
-    classifier reads, when it is read). Raises `AtlasError` naming the file and the dataset
-    (`path: damaged atlas, GROUP/DATASET: problem`)."""
-    sweeps = _text(f.attrs.get("sweeps", "")).split()
+def check_layout(f: h5py.File, path, version: int, complete: bool = True) -> None:
+    """Check every sweep group of an open atlas of format `version` against the schema, first
+    from metadata alone (nothing is read before every group passes): each object a dataset of
+    the format, its data stored (`integrity.check_stored`; `complete`: the file is marked
+    complete), its attributes' checksum (version 4), the condition and grid axes 1-D, every
+    variable present with its shape, dtype and units, and in version 3 on every dataset's
+    Fletcher-32 checksum. Then the values: the axes (float, finite, strictly increasing, their
+    units), the tied and index axes, the codes of the coded variables and the invariants of
+    `integrity.check_invariants`. Every dataset but the grid `labels` is read, so HDF5 verifies
+    its checksum now (`labels`, which no classifier reads, when it is read). Raises `AtlasError`
+    naming the file and the dataset (`path: damaged atlas, GROUP/DATASET: problem`)."""
+    try:
+        sweeps = integrity.text(f.attrs, "sweeps", "").split()
+    except integrity.Invalid as err:
+        raise AtlasError(f"{path}: damaged atlas, root: {err}") from None
     if not sweeps:
         raise AtlasError(f"{path}: damaged atlas, the root attribute 'sweeps' names no sweep group")
-    for name in sweeps:
-        where = [name]  # the object being checked, for the message of a raw h5py error
-        try:
-            _check_group(f, name, version, where)
-        except _LayoutError as err:
-            raise AtlasError(f"{path}: damaged atlas, {where[0]}: {err}") from None
-        except _RAW_ERRORS as err:
-            raise AtlasError(f"{path}: damaged atlas, {where[0]}: unreadable ({err})") from None
+    where = [""]  # the object being checked, for the message of a raw h5py error
+    try:
+        layouts, unstored = {}, 0
+        for name in sweeps:
+            where[0] = name
+            layouts[name] = _group_layout(f, name, version, complete, where)
+            unstored += layouts[name][-1]
+        where[0] = "/"
+        integrity.check_unstored(unstored)
+        for name, (dims, sizes, _) in layouts.items():
+            where[0] = name
+            _group_values(f[name], dims, sizes, version, complete, where)
+    except integrity.Invalid as err:
+        group = where[0].split("/")[0]
+        at = f"{group}/{err.dataset}" if err.dataset else where[0]
+        raise AtlasError(f"{path}: damaged atlas, {at}: {err}") from None
+    except _RAW_ERRORS as err:
+        raise AtlasError(f"{path}: damaged atlas, {where[0]}: unreadable ({err})") from None
 
 
-class _LayoutError(Exception):
-    """A layout problem of the object `check_layout` is looking at."""
-
-
-def _require(ok, problem: str) -> None:
-    if not ok:
-        raise _LayoutError(problem)
+_require = integrity.require
 
 
 def _dataset(g: h5py.Group, name: str) -> h5py.Dataset:
@@ -751,44 +810,56 @@ def _dataset(g: h5py.Group, name: str) -> h5py.Dataset:
     return d
 
 
-def _check_axis(g: h5py.Group, name: str, units: str, min_size: int) -> int:
-    """Check a float axis (1-D, finite, strictly increasing, in `units`); returns its size."""
-    d = _dataset(g, name)
-    _require(d.ndim == 1 and d.size >= min_size, f"shape {d.shape}, expected 1-D of at least "
-             f"{min_size} values")
-    _require(d.dtype.kind == "f", f"dtype {d.dtype}, expected floats")
-    values = d[...]
-    _require(np.all(np.isfinite(values)), "holds NaN or infinite values")
-    _require(np.all(np.diff(values) > 0), "values are not strictly increasing")
-    _require(_text(d.attrs.get("units", "")) == units,
-             f"units {_text(d.attrs.get('units', ''))!r}, expected {units!r}")
-    return d.size
+def _units(d: h5py.Dataset, units: str) -> None:
+    got = integrity.text(d.attrs, "units", "")
+    _require(got == units, f"units {got!r}, expected {units!r}")
 
 
-def _check_group(f: h5py.File, name: str, version: int, where: list) -> None:
+def _group_layout(f: h5py.File, name: str, version: int, complete: bool, where: list):
+    """The metadata check of one sweep group (nothing read but attributes): (its condition
+    dims, the sizes of its axes, the bytes its unwritten chunks read as fill values)."""
     g = f.get(name)
     _require(isinstance(g, h5py.Group), "the sweep group is missing")
-    dims = _text(g.attrs.get("dims", "")).split()
-    ties = dict(t.split("=", 1) for t in _text(g.attrs.get("ties", "")).split())
+    integrity.verify(g, required=version >= 4)
+    dims = integrity.text(g.attrs, "dims", "").split()
+    ties = dict(t.partition("=")[::2] for t in integrity.text(g.attrs, "ties", "").split())
+    integrity.text(g.attrs, "description", "")
     _require(dims == [d for d in cv.CONDITION_NAMES if d in dims] and set(dims).isdisjoint(ties)
              and set(dims) | set(ties) == set(cv.CONDITION_NAMES)
              and all(lead in dims for lead in ties.values()),
              f"attributes dims={' '.join(dims)!r} ties={' '.join(map('='.join, ties.items()))!r} "
              f"do not name each condition axis once, in the order {', '.join(cv.CONDITION_NAMES)}")
+    index_axes = tuple(INDEX_AXES) if version >= 3 else ("slot", "eig")
+    known = {*cv.CONDITION_NAMES, "beta_r", "r", *INDEX_AXES, *VARIABLES}
+    unstored = 0
+    for key, d in g.items():
+        where[0] = f"{name}/{key}"
+        _require(isinstance(d, h5py.Dataset), "not a dataset")
+        _require(key in known, "not a variable or axis of the format")
+        _require(version < 3 or d.fletcher32,
+                 "no Fletcher-32 checksum (every dataset of a version 3 file has one)")
+        integrity.verify(d, required=version >= 4)
+        integrity.text(d.attrs, "long_name", "")
+        unstored += integrity.check_stored(d, complete)
     sizes = {}
     for axis, min_size in [*((d, 1) for d in dims), ("beta_r", 2), ("r", 2)]:
         where[0] = f"{name}/{axis}"
-        sizes[axis] = _check_axis(g, axis, cv.AXES[axis].units, min_size)
+        d = _dataset(g, axis)
+        _require(d.ndim == 1 and d.size >= min_size, f"shape {d.shape}, expected 1-D of at least "
+                 f"{min_size} values")
+        _require(d.dtype.kind == "f", f"dtype {d.dtype}, expected floats")
+        _units(d, cv.AXES[axis].units)
+        sizes[axis] = d.size
     for follower, lead in ties.items():
         where[0] = f"{name}/{follower}"
         d = _dataset(g, follower)
-        _require(d.shape == (sizes[lead],) and d.dtype.kind == "f" and np.all(np.isfinite(d[...])),
+        _require(d.shape == (sizes[lead],) and d.dtype.kind == "f",
                  f"a tied axis must be {sizes[lead]} finite floats along {lead}; got {d.dtype} "
                  f"{d.shape}")
-    for axis in INDEX_AXES if version >= 3 else ("slot", "eig"):
+    for axis in index_axes:
         where[0] = f"{name}/{axis}"
         d = _dataset(g, axis)
-        _require(d.ndim == 1 and d.dtype.kind in "iu" and np.array_equal(d[...], np.arange(d.size)),
+        _require(d.ndim == 1 and d.dtype.kind in "iu",
                  "an index axis must hold the integers 0, 1, ..., n-1")
         sizes[axis] = d.size
     _require(sizes["eig"] == 2 and sizes["slot"] >= 1 and sizes.get("interval", 1) >= 1,
@@ -804,21 +875,44 @@ def _check_group(f: h5py.File, name: str, version: int, where: list) -> None:
         _require(d.shape == shape, f"shape {d.shape}, expected {shape}")
         ok = d.dtype.kind == "f" if var.dtype == "f" else d.dtype == np.dtype(var.dtype)
         _require(ok, f"dtype {d.dtype}, expected {'floats' if var.dtype == 'f' else var.dtype}")
-        _require(_text(d.attrs.get("units", "")) == var.units,
-                 f"units {_text(d.attrs.get('units', ''))!r}, expected {var.units!r}")
+        _units(d, var.units)
+    return tuple(dims), sizes, unstored
+
+
+def _group_values(g: h5py.Group, dims, sizes: dict, version: int, complete: bool,
+                  where: list) -> None:
+    """The value check of one sweep group whose layout `_group_layout` passed."""
+    name = g.name.lstrip("/")
+    for axis in (*dims, "beta_r", "r"):
+        where[0] = f"{name}/{axis}"
+        values = g[axis][...]
+        _require(np.all(np.isfinite(values)), "holds NaN or infinite values")
+        _require(np.all(np.diff(values) > 0), "values are not strictly increasing")
+    values = {}
     for key, d in g.items():
         where[0] = f"{name}/{key}"
-        _require(isinstance(d, h5py.Dataset), "not a dataset")
-        _require(version < 3 or d.fletcher32,
-                 "no Fletcher-32 checksum (every dataset of a version 3 file has one)")
         if key == "labels":  # the grid labels are verified when read (no classifier needs them)
             continue
-        values = d[...]  # reading verifies the checksum
-        var = VARIABLES.get(key)
-        if var is not None and var.flags is not None:
-            allowed = _flags(var, sizes["slot"])["flag_values"].tolist()
-            allowed += [V1_NO_SLOT] if version == 1 and key in _SLOT_CODED else []
-            _require(np.isin(values, allowed).all(), f"holds codes outside {allowed}")
+        data = values[key] = d[...]  # reading verifies the checksum
+        if key in INDEX_AXES:
+            _require(np.array_equal(data, np.arange(data.size)),
+                     "an index axis must hold the integers 0, 1, ..., n-1")
+        elif key not in VARIABLES:
+            _require(np.all(np.isfinite(data)), "a tied axis must hold finite floats")
+        _check_codes(key, data, sizes["slot"], version)
+        if version == 1 and key in _SLOT_CODED:
+            values[key] = np.where(data == V1_NO_SLOT, NO_SLOT, data)
+    where[0] = name
+    integrity.check_invariants(values, (sizes["beta_r"], sizes["r"]), complete)
+
+
+def _check_codes(name: str, data: np.ndarray, slots: int, version: int) -> None:
+    """That a coded variable holds its codes only (`integrity.Invalid` else)."""
+    var = VARIABLES.get(name)
+    if var is not None and var.flags is not None:
+        allowed = _flags(var, slots)["flag_values"].tolist()
+        allowed += [V1_NO_SLOT] if version == 1 and name in _SLOT_CODED else []
+        _require(np.isin(data, allowed).all(), f"holds codes outside {allowed}")
 
 
 def progress(path) -> tuple[int, int]:
@@ -857,7 +951,8 @@ class SweepData:
     @property
     def variables(self) -> tuple[str, ...]:
         """The variables `read` gives: those stored, and those derived for an older file."""
-        return tuple(k for k, v in VARIABLES.items() if k in self._g or v.since > self._version)
+        return tuple(k for k, v in VARIABLES.items()
+                     if k in self._g or (v.since > self._version and k in _DERIVED))
 
     @property
     def intervals(self) -> int:
@@ -877,15 +972,20 @@ class SweepData:
     def read(self, name: str, index=()) -> np.ndarray:
         """Variable `name` (optionally a slice `index` of it) as a numpy array: version 1's
         `V1_NO_SLOT` codes translated to `NO_SLOT`, the variables of version 3 derived for an
-        older file (`_derived`)."""
-        var = VARIABLES.get(name)
-        if var is None or (name not in self._g and var.since <= self._version):
+        older file (`_derived`); the grid `labels`, which the open did not read, checked for
+        their codes."""
+        if name not in self.variables:
             raise AtlasError(f"{self._path}: sweep {self.name!r} has no variable {name!r}; "
                              f"it has {', '.join(self.variables)}")
-        if var.since > self._version:
+        if name not in self._g:
             data = self._derived(name)
             return data[index] if index != () else data
         data = self._read(name, index)
+        if name == "labels":
+            try:
+                _check_codes(name, data, self._g["slot"].size, self._version)
+            except integrity.Invalid as err:
+                raise AtlasError(f"{self._path}: damaged atlas, {self.name}/{name}: {err}") from None
         if self._version == 1 and name in _SLOT_CODED:
             data = np.where(data == V1_NO_SLOT, NO_SLOT, data).astype(data.dtype)[()]
         return data
@@ -895,7 +995,7 @@ class SweepData:
         interval of each column with a stable point (a gap of a `multi_interval` column is not
         known there), and the UNDECIDED points per column counted from `labels`."""
         if name == "n_undecided_column":
-            return undecided_per_column(self._read("labels", ()))
+            return undecided_per_column(self.read("labels"))
         if name == "n_intervals":
             return np.isfinite(self._read("r_lo", ())).astype(np.int16)
         return self._read({"interval_lo": "r_lo", "interval_hi": "r_hi"}[name], ())[..., None]
@@ -911,17 +1011,19 @@ class SweepData:
 class AtlasFile(_Closing):
     """A validated atlas file, open for reading (use as a context manager or call `close`).
 
-    - `path`, `attrs` (root attributes as a dict), `spec_text`, `complete`, `format_version`,
-      `sweeps` (names).
+    - `path`, `attrs` (root attributes as a dict, type-checked), `spec_text`, `complete`,
+      `format_version`, `sweeps` (names), `attributes_checked` (whether the attributes carry
+      checksums, verified: format version 4; an older file opens unchecked).
     - `atlas[name]` → `SweepData` of that sweep.
     """
 
     def __init__(self, path, *, allow_incomplete: bool = False):
         self.path = pathlib.Path(path)
-        self._f = _open_checked(self.path)
-        self.attrs = {k: (_text(v) if isinstance(v, bytes) else v) for k, v in self._f.attrs.items()}
-        self.complete = int(self.attrs.get("complete", 0)) == 1
-        self.format_version = int(self.attrs["format_version"])
+        root = []
+        self._f = _open_checked(self.path, root)
+        self.attrs, self.attributes_checked = root
+        self.complete = self.attrs["complete"] == 1
+        self.format_version = self.attrs["format_version"]
         self.sweeps: tuple[str, ...] = tuple(str(self.attrs.get("sweeps", "")).split())
         if not self.complete and not allow_incomplete:
             done, total = _progress(self._f)
