@@ -215,7 +215,8 @@ def test_side_process_stops_with_its_caller_and_passes_its_errors_on():
     executor = atlas_build.LocalExecutor(side_process=True)
     results = executor.imap(spec.bundle(), critical)
     task, arrays = next(results)
-    assert task is critical[0] and set(arrays) == {"delta_c", "delta_c_neg"}
+    assert task is critical[0] and set(arrays) == {"delta_c", "delta_c_neg", "delta_c_reason",
+                                                   "delta_c_neg_reason"}
     assert len(multiprocessing.active_children()) == 1
     results.close()                                 # a caller that stops early
     assert not multiprocessing.active_children()    # stops the side process
