@@ -329,10 +329,15 @@ def test_sweep_choice(synthetic):
     lo, hi = surfaces(0.1, 0.0, 25.0, 0.05, 0.05, 0.0)
     assert atlas.classify(0.1, 0.0, slip_f=0.05, slip_r=0.05).margin == pytest.approx(
         min(-lo, hi), abs=1e-12)
-    with pytest.raises(OutOfRange, match="slip_r = 0.02 must equal slip_f"):
-        atlas.classify(0.1, 0.0, slip_f=0.05, slip_r=0.02)
-    with pytest.raises(ValueError, match="no sweep of this atlas takes"):
-        atlas.classify(0.1, 0.0)
+    # the untied pair lies in "full" with the omitted axes at the nominal point (δ = 0,
+    # v_x = 25, ΔF = 0), not in "slip"; nothing given: the nominal point itself
+    untied = atlas.classify(0.1, 0.0, slip_f=0.05, slip_r=0.02)
+    lo, hi = surfaces(0.1, 0.0, 25.0, 0.05, 0.02, 0.0)
+    assert untied.margin == pytest.approx(min(-lo, hi), abs=1e-12) and untied.sweep == "full"
+    assert untied.nominal == ("delta", "vx", "load_shift")
+    lo, hi = surfaces(0.1, 0.0, 25.0, 0.0, 0.0, 0.0)
+    nothing = atlas.classify(0.1, 0.0)
+    assert nothing.margin == pytest.approx(min(-lo, hi), abs=1e-12) and nothing.nominal == ("vx",)
     full = dict(delta=0.01, vx=20.0, slip_f=0.05, slip_r=0.02, load_shift=0.0)
     lo, hi = surfaces(0.1, **full)
     assert atlas.classify(0.1, 0.0, **full).margin == pytest.approx(min(-lo, hi), abs=1e-12)

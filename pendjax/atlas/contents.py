@@ -151,6 +151,22 @@ class SweepContents:
         `varying` and `fixed` say which the sweep varies and holds."""
         return conditions(pick(self._sweep_metas(), group))
 
+    def __repr__(self) -> str:
+        """The file, its sweeps (name, conditions, the axes each varies or ties) and the grid."""
+        metas = list(self._sweep_metas())
+        source = repr(str(self.path)) if self.path else "no file"
+        grid = f" on a {len(metas[0].beta_r)} × {metas[0].n_r} (β_r × r) grid" if metas else ""
+        default = f", default sweep {self.group!r}" if self.group else ""
+        lines = [f"{type(self).__name__} of {source}: {len(metas)} sweep(s){grid}{default}"]
+        width = max((len(m.name) for m in metas), default=0)
+        for m in metas:
+            axes = [f"{d} {len(a)} values {a[0]:.6g}…{a[-1]:.6g}{_unit(cv.AXES[d].units)}"
+                    for d, a in zip(m.dims, m.axes)]
+            axes += [f"{follower} = {lead} (tied)" for follower, lead in m.ties]
+            size = int(np.prod([len(a) for a in m.axes], dtype=np.int64))
+            lines.append(f"  {m.name:<{width}}  {size} condition(s): {', '.join(axes) or 'fixed'}")
+        return "\n".join(lines)
+
     def to_xarray(self, group: str | None = None, *, decode: bool = True):
         """Sweep `group` of the file as an `xarray.Dataset` (dims: the condition axes, `beta_r`,
         `r`, ...; units and long names; `label` per grid point), or every sweep as an

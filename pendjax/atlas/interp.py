@@ -56,8 +56,10 @@ version 3 gives each column its envelope [r_lo, r_hi] as the one interval.
    sweep's axes.
 
 At the atlas's own nodes every weight is exactly 0 or 1, so stored values are reproduced bit for
-bit. numpy and JAX (with x64) give the same labels; margins agree to ~1e-16 rad/s (XLA may fuse
-multiply-adds), exactly at nodes. Without x64, JAX computes in float32.
+bit. numpy, the scalar path and JAX run the same float64 operations in the same order (XLA's
+fused multiply-adds are kept apart: `namespace`'s `rounded`), so they give the same labels and
+margins bit for bit, on region edges too (`pendjax.atlas.query` says how it keeps float64
+without x64).
 
 **Axes.** An axis with one value in the sweep is fixed: a query must equal it (relative tolerance
 `TOL`), or omit it. A tied axis (`slip_r = "slip_f"` in the spec) must equal its leader, or be
@@ -68,7 +70,11 @@ omitted. β_r must lie on the grid's β_r axis and r in the analysis window. `ou
   tied axis its leader's); r is never clamped: outside the window the margin is simply negative,
   as the stable region is restricted to the window (docs/model.md §5).
 - `"nan"`: such queries get `INVALID` and a NaN margin.
-Values within `TOL` of an axis end are clamped onto it in every mode.
+Values within `TOL` of an axis end are clamped onto it in every mode. Every answer says where it
+was computed (`_Answered`: the sweep, the condition used, the arguments clipped, the omitted axes
+taken at the nominal value). Where the sweep is chosen by coverage (`choose`), an omitted axis
+that a sweep varies is taken at the atlas's nominal value, so that a query inside a sweep that
+varies its conditions is answered there, not clipped onto another.
 """
 
 from __future__ import annotations
@@ -82,6 +88,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .. import _display
+from .. import conventions as cv
 from .._validate import real
 from ..conventions import CONDITION_NAMES, Label
 
@@ -107,17 +114,142 @@ FIELDS = ("exists", "undecided")
 """The first fields of a node row; interval k adds (v_k, v_k·lo_k, v_k·hi_k) after them."""
 
 
-class Classification(NamedTuple):
-    """`label` (int8 codes of `Label`; a `Label` for a scalar query) and `margin` (rad/s: the
-    signed yaw-rate distance to the nearest edge of a stable interval at that β_r, > 0 inside;
-    −inf where no column is stable; NaN where UNDECIDED or INVALID).
+class _Answered:
+    """Where an answer of `Classification`/`Assessment` was computed: `sweep` (the name of the
+    sweep that answered), `condition` (condition axis → the value(s) the answer was computed at,
+    SI units: a float per axis for a query of Python numbers, else arrays of the queries' shape;
+    NaN where INVALID), `clipped` (the given arguments moved onto the sweep for some query, with
+    `out_of_range="clip"`: clamped into an axis's range, or a fixed or tied axis replaced by the
+    sweep's value; `moved` says per query: argument → bool or bool array) and `nominal` (the
+    omitted axes that the sweep varies, taken at the atlas's nominal value; only where the sweep
+    was chosen by coverage). None / () / {} for an answer rebuilt by JAX (under `jit`, where the
+    caller named the sweep) or by `_replace`."""
 
-    Its repr names the label and gives the margin's unit (`Classification(STABLE, margin +0.123
-    rad/s)`; for arrays, the count of each label and the margins' range); `names()` gives the
-    label names."""
+    sweep = None
+    _where = None  # (meta, beta_r, the condition arguments as evaluated, the nominal ones)
 
+    @property
+    def condition(self) -> dict | None:
+        return None if self._where is None else _used(self)[0]
+
+    @property
+    def clipped(self) -> tuple[str, ...]:
+        return tuple(k for k, mask in self.moved.items() if np.any(mask))
+
+    @property
+    def moved(self) -> dict:
+        return {} if self._where is None else _used(self)[1]
+
+    @property
+    def nominal(self) -> tuple[str, ...]:
+        return () if self._where is None else self._where[3]
+
+    def where(self) -> str:
+        """Where the answer of one query was computed, in words: "sweep 'full' at delta 0.02
+        rad, vx 22 m/s, slip_f 0 (nominal), ...", then "; clipped onto it: vx 45 → 40 m/s" for
+        the arguments moved (SI units); "" for an answer that does not know."""
+        if self._where is None:
+            return ""
+        if np.ndim(self.label):
+            raise ValueError("where() describes one query; a batch has condition and moved")
+        meta, beta_r, cond, nominal = self._where
+        given = dict(zip(CONDITION_NAMES, cond)) if isinstance(cond, tuple) else cond
+        condition, moved = _used(self)
+        unit = lambda name: "" if cv.AXES[name].units == "1" else f" {cv.AXES[name].units}"
+        at = [f"{k} {v:.6g}{unit(k)}" + (" (nominal)" if k in nominal else "")
+              for k, v in condition.items()]
+        b0, b1 = meta.beta_r[0], meta.beta_r[-1]
+        used = {**condition, "beta_r": min(max(float(beta_r), b0), b1)}
+        clipped = [f"{k} {float(given.get(k, beta_r)):.6g} → {used[k]:.6g}{unit(k)}"
+                   for k, mask in moved.items() if mask]
+        text = f"sweep {meta.name!r} at {', '.join(at)}"
+        return text + (f"; clipped onto it: {', '.join(clipped)}" if clipped else "")
+
+    def _where_text(self) -> str:
+        """"; sweep 'vx', clipped vx" (or "") for the repr."""
+        if self.sweep is None:
+            return ""
+        text = f"; sweep {self.sweep!r}"
+        for name, names in (("clipped", self.clipped), ("nominal", self.nominal)):
+            text += f", {name} {' '.join(names)}" if names else ""
+        return text
+
+
+def answered(answer, meta: SweepMeta, beta_r, cond: dict, nominal: tuple = ()):
+    """`answer` (a `Classification` or `Assessment`) with where it was computed: sweep `meta`,
+    the query's `beta_r` and condition arguments `cond` as evaluated (None: omitted; a tuple in
+    `CONDITION_NAMES` order for a scalar query), `nominal`
+    the axes of `cond` filled with the nominal value. Cheap: `condition` and `clipped` are worked
+    out when read."""
+    answer.sweep, answer._where = meta.name, (meta, beta_r, cond, nominal)
+    return answer
+
+
+def _used(answer) -> tuple[dict, dict]:
+    """(condition, moved) of an answer, cached on it (see `_Answered`)."""
+    cached = answer.__dict__.get("_used")
+    if cached is None:
+        meta, beta_r, cond, _ = answer._where
+        if isinstance(cond, tuple):  # a scalar query's values, in `CONDITION_NAMES` order
+            cond = dict(zip(CONDITION_NAMES, cond))
+        cached = answer.__dict__["_used"] = used_condition(meta, beta_r, cond, answer.label)
+    return cached
+
+
+def used_condition(meta: SweepMeta, beta_r, cond: dict, label) -> tuple[dict, dict]:
+    """(condition axis → value(s) the classifier used, SI; argument → where it was moved onto
+    the sweep) of queries (β_r and the condition arguments `cond`, None: omitted) answered
+    with `label` from `meta`: a varying axis clamped to its range, a fixed axis its value, a
+    tied axis its leader's; NaN where the label is INVALID. An argument is moved where it lies
+    beyond the tolerance (`TOL`) of the sweep's range or value; floats and bools for a scalar
+    `label`, else arrays of its shape."""
+    shape = np.shape(label)
+    out = (lambda x: x.item()) if not shape else (lambda x: x)
+    invalid = np.asarray(label) == _INVALID
+    ties = dict(meta.ties)
+    given = {k: np.asarray(v, np.float64) for k, v in cond.items() if v is not None}
+    used, moved = {}, {}
+    (b_lo, b_hi) = meta.state_limits[0]
+    b = np.asarray(beta_r, np.float64)
+    far = {"beta_r": (b, (b < b_lo) | (b > b_hi))}
+    for name in CONDITION_NAMES:
+        lead = ties.get(name, name)
+        if lead in meta.dims:
+            a = meta.axes[meta.dims.index(lead)]
+            value = np.clip(given[lead], a[0], a[-1])
+        else:
+            value = np.float64(dict(meta.fixed)[lead])
+        used[name] = out(np.where(invalid, np.nan, np.broadcast_to(value, shape)))
+        x = given.get(name)
+        if x is None:
+            continue
+        if name in meta.dims:
+            lo, hi = meta.limits[meta.dims.index(name)]
+            far[name] = x, (x < lo) | (x > hi)
+        else:
+            first, last = meta.span(name)
+            target = given[lead] if lead in meta.dims else first
+            far[name] = x, np.abs(x - target) > TOL * max(1.0, abs(first), abs(last))
+    for name, (x, beyond) in far.items():
+        moved[name] = out(np.broadcast_to(np.isfinite(x) & beyond & ~invalid, shape))
+    return used, moved
+
+
+class _Labels(NamedTuple):
     label: Any
     margin: Any
+
+
+class Classification(_Labels, _Answered):
+    """`label` (int8 codes of `Label`; a `Label` for a scalar query) and `margin` (rad/s: the
+    signed yaw-rate distance to the nearest edge of a stable interval at that β_r, > 0 inside;
+    −inf where no column is stable; NaN where UNDECIDED or INVALID); a tuple of those two. The
+    answers of `classify` also say where they were computed: `sweep`, `condition`, `clipped`
+    and `nominal` (see `_Answered`).
+
+    Its repr names the label and gives the margin's unit (`Classification(STABLE, margin +0.123
+    rad/s; sweep 'vx')`; for arrays, the count of each label and the margins' range); `names()`
+    gives the label names."""
 
     def names(self):
         """The label names: a `str` for a scalar query, else an object array of `str` of the
@@ -129,17 +261,20 @@ class Classification(NamedTuple):
         return _display.code_counts(self.label, Label)
 
     def __repr__(self) -> str:
-        return _display.classification("Classification", self.label, self.margin)
+        text = _display.classification("Classification", self.label, self.margin)
+        return text[:-1] + self._where_text() + ")"
 
 
-class Assessment(NamedTuple):
-    """A `Classification` with `undecided`: the interpolated share (0..1) of the query's column
-    grid points left UNDECIDED in the atlas (NaN where INVALID); a readable repr and `names()` as
-    `Classification`'s."""
-
+class _Assessed(NamedTuple):
     label: Any
     margin: Any
     undecided: Any
+
+
+class Assessment(_Assessed, _Answered):
+    """A `Classification` with `undecided`: the interpolated share (0..1) of the query's column
+    grid points left UNDECIDED in the atlas (NaN where INVALID); where it was computed, a
+    readable repr and `names()` as `Classification`'s."""
 
     def names(self):
         """The label names, as `Classification.names`."""
@@ -150,7 +285,8 @@ class Assessment(NamedTuple):
         return _display.code_counts(self.label, Label)
 
     def __repr__(self) -> str:
-        return _display.classification("Assessment", self.label, self.margin, self.undecided)
+        text = _display.classification("Assessment", self.label, self.margin, self.undecided)
+        return text[:-1] + self._where_text() + ")"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -164,6 +300,8 @@ class SweepMeta:
     - `intervals`: K, the stable intervals per node row.
     - `steps`: per varying axis, 1 / the width of the buckets of its cell guess (its spacing
       where uniform, else that of its `Data.cells` table; None: bisection), from `cell_guess`.
+    - `nominal`: axis → the atlas's nominal value (its spec's `[nominal]`), which an omitted
+      axis that the sweep varies takes where the sweep is chosen by coverage (`choose`).
     """
 
     name: str
@@ -177,6 +315,7 @@ class SweepMeta:
     n_r: int
     intervals: int
     steps: tuple[float | None, ...]
+    nominal: tuple[tuple[str, float], ...] = tuple(cv.NOMINAL.items())
 
     @functools.cached_property
     def limits(self) -> tuple[tuple[float, float], ...]:
@@ -264,8 +403,9 @@ class Data(NamedTuple):
     cells: tuple
 
 
-def load(sweep) -> tuple[SweepMeta, Data]:
-    """(meta, numpy data) of a `pendjax.atlas.store.SweepData` group."""
+def load(sweep, nominal: dict | None = None) -> tuple[SweepMeta, Data]:
+    """(meta, numpy data) of a `pendjax.atlas.store.SweepData` group; `nominal`: axis → the
+    atlas's nominal value (default `pendjax.conventions.NOMINAL`)."""
     shape = sweep.shape
     dims = tuple(d for d, n in zip(sweep.dims, shape) if n > 1)
     axes = tuple(np.asarray(sweep.axis(d), np.float64) for d in dims)
@@ -291,7 +431,8 @@ def load(sweep) -> tuple[SweepMeta, Data]:
                      strides=strides, fixed=fixed, ties=tuple(sorted(sweep.ties.items())),
                      beta_r=tuple(map(float, beta_r)), r_window=(float(r[0]), float(r[-1])),
                      n_r=int(r.size), intervals=(len(columns) - len(FIELDS)) // 3,
-                     steps=tuple(inv for inv, _ in guesses))
+                     steps=tuple(inv for inv, _ in guesses),
+                     nominal=tuple({**cv.NOMINAL, **(nominal or {})}.items()))
     return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns),
                       cells=tuple(table for _, table in guesses))
 
@@ -349,25 +490,28 @@ def _cell(xp, axis, xc, a0: float, inv_step, table=None):
     return g + ((xc >= xp.take(axis, g + 1)) & (g < n - 2))
 
 
-def _blend(xp, columns, index, offsets: list, weights: list) -> list:
+def _blend(xp, columns, index, offsets: list, weights: list, query) -> list:
     """The fields Σ_p w_p F[index + offset_p] of field-major `columns` (fields, nodes): one
     gather per field and vertex, summed in vertex order (the fastest layout on numpy and on
-    XLA:CPU, where it is ~2.5x a gather of node rows; each field comes out contiguous)."""
+    XLA:CPU, where it is ~2.5x a gather of node rows; each field comes out contiguous). Each
+    product is rounded before it is added (`xp.rounded`, given a `query` array), as numpy does."""
     vertices = [index + offset for offset in offsets]
     fields = []
     for column in columns:
-        total = xp.take(column, vertices[0]) * weights[0]
+        total = xp.rounded(xp.take(column, vertices[0]) * weights[0], query)
         for vertex, weight in zip(vertices[1:], weights[1:]):
-            total += xp.take(column, vertex) * weight  # in place on numpy
+            total += xp.rounded(xp.take(column, vertex) * weight, query)  # in place on numpy
         fields.append(total)
     return fields
 
 
-def namespace(module, take) -> types.SimpleNamespace:
+def namespace(module, take, rounded=lambda product, query: product) -> types.SimpleNamespace:
     """The `xp` of `evaluate` over an array module (numpy, jax.numpy): its `FUNCTIONS`, the
-    elementwise cell search, sorted simplex and blend above, and `take(array, index)` (a gather
-    of indices known to be in bounds)."""
-    xp = types.SimpleNamespace(**{k: getattr(module, k) for k in FUNCTIONS}, take=take)
+    elementwise cell search, sorted simplex and blend above, `take(array, index)` (a gather
+    of indices known to be in bounds) and `rounded(product, query)` (the product as rounded on
+    its own, never fused into the add that follows it: the identity on numpy)."""
+    xp = types.SimpleNamespace(**{k: getattr(module, k) for k in FUNCTIONS}, take=take,
+                               rounded=rounded)
     xp.cell = functools.partial(_cell, xp)
     xp.simplex = functools.partial(_sorted_simplex, xp)
     xp.blend = functools.partial(_blend, xp)
@@ -528,7 +672,7 @@ def evaluate(xp, meta: SweepMeta, data: Data, beta_r, r, cond: dict, out_of_rang
     ib, tb = _locate(xp, data.beta_r, meta.beta_r[0], meta.beta_r[-1], meta.beta_step, beta_r)
     ts.append(tb)
     offsets, weights = xp.simplex(ts, meta.node_strides)
-    fields = xp.blend(data.rows, index + ib, offsets, weights)
+    fields = xp.blend(data.rows, index + ib, offsets, weights, beta_r)
     label, margin, undecided = _decide(xp, meta, fields, r)
     bad = xp.logical_not(finite)
     if out_of_range == "nan":
@@ -567,38 +711,62 @@ def outside_message(meta: SweepMeta, beta_r, r, cond: dict) -> str:
 # -- choosing a sweep ------------------------------------------------------------------------------
 
 
-def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | None) -> str:
-    """The sweep to answer numpy queries from (a query of Python numbers: `ScalarSweep.covers`,
-    by the same rule).
+def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | None,
+           out_of_range: str = "clip") -> tuple[str, dict, tuple[str, ...]]:
+    """(the sweep to answer numpy queries from, the condition arguments to evaluate there, the
+    axes of them taken at the nominal value); a query of Python numbers goes through
+    `ScalarSweep.covers` by the same rule.
 
-    With `group` given, that one; with one sweep, that one. Otherwise, among the sweeps that can
-    take the given arguments (every axis the sweep varies is given), the first in the order (fewest
-    varying axes, then file order) that covers every query (NaN queries aside); where none covers
-    them all, the one covering the most, and `out_of_range` applies to the rest. Raises
-    `ValueError` when no sweep can take the arguments.
+    With `group` given, that one, the arguments as given; with one sweep, that one. Otherwise
+    the sweep is chosen by coverage: each sweep takes the given arguments with every omitted axis
+    that it varies at the atlas's nominal value (`SweepMeta.nominal`), and the first in the order
+    (fewest varying axes, then file order) that holds every query (NaN queries aside) answers, so
+    a query inside a sweep that varies its conditions is answered there rather than clipped onto
+    another. Where none holds them all: with `out_of_range="error"` an `OutOfRange` names every
+    sweep and why it cannot answer; else the one holding the most answers and `out_of_range`
+    applies to the rest.
     """
     if group is not None:
         check_group(metas, group)
-        return group
+        return group, cond, ()
     if len(metas) == 1:
-        return next(iter(metas))
+        return next(iter(metas)), cond, ()
     nan = xp.logical_not(xp.isfinite(_probe(xp, beta_r, r, cond)))
     best, best_count, reasons = None, -1, []
     for meta in sorted(metas.values(), key=lambda m: len(m.dims)):
-        try:
-            resolve(meta, cond)
-        except ValueError as err:
-            reasons.append(str(err))
-            continue
-        ok = inside(xp, meta, beta_r, r, cond) | nan
+        filled, nominal = fill_nominal(meta, cond)
+        ok = inside(xp, meta, beta_r, r, filled) | nan
         count, size = (int(ok), 1) if isinstance(ok, bool) else (int(np.count_nonzero(ok)), ok.size)
         if count == size:
-            return meta.name
+            return meta.name, filled, nominal
         if count > best_count:
-            best, best_count = meta.name, count
-    if best is None:
-        raise ValueError("no sweep of this atlas takes these arguments: " + "; ".join(reasons))
+            best, best_count = (meta.name, filled, nominal), count
+        reasons.append(why_not(meta, beta_r, r, filled, nominal))
+    if out_of_range == "error":
+        raise OutOfRange(refusal(reasons))
     return best
+
+
+def why_not(meta: SweepMeta, beta_r, r, cond: dict, nominal: tuple[str, ...]) -> str:
+    """Why sweep `meta` does not hold the queries (`outside_message`), naming the axes that were
+    omitted and taken at the nominal value."""
+    taken = f" ({', '.join(nominal)} omitted: at the nominal value)" if nominal else ""
+    return outside_message(meta, beta_r, r, cond) + taken
+
+
+def refusal(reasons: list[str]) -> str:
+    """The message of a query that no sweep holds: why each sweep cannot answer it."""
+    return ("no sweep of this atlas holds this query: " + "; ".join(reasons) + "; pass "
+            "out_of_range='clip' or 'nan' (CLI: --out-of-range) to accept such queries")
+
+
+def fill_nominal(meta: SweepMeta, cond: dict) -> tuple[dict, tuple[str, ...]]:
+    """(`cond` with each omitted axis that `meta` varies set to the nominal value, those axes)."""
+    missing = tuple(d for d in meta.dims if cond.get(d) is None)
+    if not missing:
+        return cond, ()
+    nominal = dict(meta.nominal)
+    return {**cond, **{d: nominal[d] for d in missing}}, missing
 
 
 def check_group(metas: dict, group: str) -> None:

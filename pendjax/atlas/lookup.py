@@ -4,9 +4,12 @@ imports it).
 `Lookup.open(path)` reads the stability surfaces of an atlas file into memory; `classify(...)`
 labels states (STABLE, UNSTABLE_REGION_EXISTS, NO_STABLE_REGION, UNDECIDED, INVALID; `Label`) and
 gives their signed yaw-rate margin in rad/s; `assess(...)` adds the share of the atlas data behind
-each answer that is UNDECIDED. The algorithm (interpolation, stable intervals, UNDECIDED data,
-`exists`, out-of-range choices) is the one of `pendjax.atlas.query.Atlas.classify`, shared through
-`pendjax.atlas.interp`, whose docstring states it; both paths give the same answers. A query of
+each answer that is UNDECIDED. Every answer also says where it was computed: `sweep`,
+`condition` (the condition axes at the values used), `clipped` and `nominal` (what was moved onto
+the sweep, or taken at the atlas's nominal value); `where()` puts that in words. The algorithm
+(interpolation, stable intervals, UNDECIDED data, `exists`, out-of-range choices, the choice of
+sweep) is the one of `pendjax.atlas.query.Atlas.classify`, shared through `pendjax.atlas.interp`,
+whose docstring states it; both paths give the same answers, bit for bit. A query of
 Python numbers takes the scalar path of `pendjax.atlas.scalar` (the same steps on Python tuples,
 no numpy arrays), which costs microseconds.
 
@@ -19,6 +22,7 @@ no numpy arrays), which costs microseconds.
 from __future__ import annotations
 
 import concurrent.futures
+import tomllib
 
 import numpy as np
 
@@ -53,7 +57,19 @@ def read_sweeps(path, group: str | None = None) -> dict[str, tuple[interp.SweepM
     """
     with open_atlas(path) as f:
         names = f.sweeps if group is None else (f[group].name,)
-        return {name: interp.load(f[name]) for name in names}
+        nominal = _nominal(f.spec_text)
+        return {name: interp.load(f[name], nominal) for name in names}
+
+
+def _nominal(spec_text: str) -> dict[str, float]:
+    """Axis → value of the `[nominal]` table of an atlas's spec (the spec parser checked it when
+    the atlas was built; anything else is left to `pendjax.conventions.NOMINAL`)."""
+    try:
+        table = tomllib.loads(spec_text).get("nominal", {})
+    except tomllib.TOMLDecodeError:
+        return {}
+    return {k: float(v) for k, v in table.items()
+            if k in CONDITION_NAMES and type(v) in (int, float)} if isinstance(table, dict) else {}
 
 
 class Lookup(contents.SweepContents):
@@ -89,18 +105,21 @@ class Lookup(contents.SweepContents):
         - `beta_r`, `r`, and the condition axes `delta` (rad), `vx` (m/s), `slip_f`, `slip_r`,
           `load_shift` (fractions): arrays that broadcast together. An omitted axis takes the
           sweep's value where the sweep holds it fixed (or tied to another axis).
-        - `group`: the sweep to use; default the one given to `open`, else the first sweep (fewest
-          varying axes first, then file order) that takes these arguments and covers every query,
-          or where none covers all, the one covering most.
+        - `group`: the sweep to use; default the one given to `open`, else chosen by coverage
+          (`pendjax.atlas.interp.choose`): the first sweep (fewest varying axes first, then file
+          order) that holds every query, an omitted axis that it varies taken at the atlas's
+          nominal value; where none holds them all, an `OutOfRange` naming every sweep and why
+          (with "error"), else the one holding most.
         - `out_of_range`: "error" (raise `OutOfRange`), "clip" or "nan"; see `pendjax.atlas.interp`.
 
         **Returns:** `Classification(label, margin)`: int8 codes of `Label` and float64 margins in
         rad/s (> 0 inside; −inf where no column is stable; NaN where UNDECIDED or INVALID); a
-        `Label` and a float for a query of Python scalars.
+        `Label` and a float for a query of Python scalars; with `sweep`, `condition`, `clipped`,
+        `moved` and `nominal`, where it was computed (`pendjax.atlas.interp._Answered`).
         """
-        label, margin, _ = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group,
-                                        out_of_range)
-        return Classification(label, margin)
+        label, margin, _, where = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift),
+                                               group, out_of_range)
+        return interp.answered(Classification(label, margin), *where)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None, load_shift=None,
                group: str | None = None, out_of_range: str = "error") -> Assessment:
@@ -109,56 +128,62 @@ class Lookup(contents.SweepContents):
         **Returns:** `Assessment(label, margin, undecided)` (`undecided`: float64, NaN where
         INVALID; a float for a query of Python scalars).
         """
-        return Assessment(*self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group,
-                                        out_of_range))
+        *answer, where = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group,
+                                      out_of_range)
+        return interp.answered(Assessment(*answer), *where)
 
     def _answer(self, beta_r, r, values: tuple, group, out_of_range: str) -> tuple:
-        """(label, margin, undecided) of queries with the condition `values` in
-        `CONDITION_NAMES` order (None: omitted)."""
+        """(label, margin, undecided, where: the arguments of `interp.answered`) of queries with
+        the condition `values` in `CONDITION_NAMES` order (None: omitted)."""
         if not _is_scalar(beta_r, r, values):
             cond = dict(zip(CONDITION_NAMES, values))
             interp.check_arguments(beta_r, r, cond)
-            name = interp.choose(interp.NUMPY, self.metas, beta_r, r, cond, group or self.group)
-            return _batched(self.metas[name], self._data[name], beta_r, r, cond, out_of_range)
-        sweep = self._scalar_sweep_for(beta_r, r, values, group)
+            name, cond, nominal = interp.choose(interp.NUMPY, self.metas, beta_r, r, cond,
+                                                group or self.group, out_of_range)
+            meta = self.metas[name]
+            answer = _batched(meta, self._data[name], beta_r, r, cond, out_of_range)
+            return (*answer, (meta, beta_r, cond, nominal))
+        sweep, values, nominal = self._scalar_sweep_for(beta_r, r, values, group, out_of_range)
         label, margin, undecided, ok = sweep.answer(beta_r, r, values, out_of_range)
         if not ok and out_of_range == "error":
             interp.check_inside(sweep.meta, False, beta_r, r, dict(zip(CONDITION_NAMES, values)))
-        return label, margin, undecided
+        return label, margin, undecided, (sweep.meta, beta_r, values, nominal)
 
     def sweep_for(self, beta_r, r, *, group: str | None = None, **cond) -> str:
-        """The name of the sweep `classify` would answer these queries from."""
+        """The name of the sweep `classify` would answer these queries from (with
+        `out_of_range="clip"` or "nan" where no sweep holds them all)."""
         if not _is_scalar(beta_r, r, tuple(cond.values())):
             interp.check_arguments(beta_r, r, cond)
-            return interp.choose(interp.NUMPY, self.metas, beta_r, r, cond, group or self.group)
+            return interp.choose(interp.NUMPY, self.metas, beta_r, r, cond, group or self.group)[0]
         interp.check_names(cond)
         values = tuple(cond.get(a) for a in CONDITION_NAMES)
-        return self._scalar_sweep_for(beta_r, r, values, group).meta.name
+        return self._scalar_sweep_for(beta_r, r, values, group)[0].meta.name
 
     def _sweep_metas(self):
         return self.metas.values()
 
-    def _scalar_sweep_for(self, beta_r, r, values: tuple, group) -> scalar.ScalarSweep:
-        """The sweep of one query of Python numbers (condition `values` in `CONDITION_NAMES`
-        order): `group`, the default one or the only one, else by `interp.choose`'s rule: the
-        first sweep (fewest varying axes, then file order) that takes the arguments and covers
-        the query, else the first that takes them (where `out_of_range` then applies)."""
+    def _scalar_sweep_for(self, beta_r, r, values: tuple, group, out_of_range: str = "clip"):
+        """(sweep, condition values to evaluate there, the axes of them taken at the nominal
+        value) of one query of Python numbers (condition `values` in `CONDITION_NAMES` order):
+        `group`, the default one or the only one, else by `interp.choose`'s rule: the first
+        sweep (fewest varying axes, then file order) that holds the query, an omitted axis it
+        varies at the nominal value; where none does, an `OutOfRange` naming every sweep with
+        `out_of_range="error"`, else the first."""
         name = group or self.group or (next(iter(self.metas)) if len(self.metas) == 1 else None)
         if name is not None:
-            return self._scalar.get(name) or self._scalar_sweep(name)
-        first, reasons = None, []
+            return self._scalar.get(name) or self._scalar_sweep(name), values, ()
+        tried = []
         for name in self._order:
             sweep = self._scalar.get(name) or self._scalar_sweep(name)
-            try:
-                if sweep.covers(beta_r, r, values):
-                    return sweep
-            except ValueError as err:  # it varies an axis the query does not give
-                reasons.append(str(err))
-                continue
-            first = first or sweep
-        if first is None:
-            raise ValueError("no sweep of this atlas takes these arguments: " + "; ".join(reasons))
-        return first
+            filled, nominal = sweep.fill(values)
+            if sweep.covers(beta_r, r, filled):
+                return sweep, filled, nominal
+            tried.append((sweep, filled, nominal))
+        if out_of_range == "error":
+            raise OutOfRange(interp.refusal([
+                interp.why_not(s.meta, beta_r, r, dict(zip(CONDITION_NAMES, v)), n)
+                for s, v, n in tried]))
+        return tried[0]
 
     def _scalar_sweep(self, name: str) -> scalar.ScalarSweep:
         interp.check_group(self.metas, name)

@@ -8,7 +8,8 @@ answer. The algorithm is stated in `pendjax.atlas.interp` (shared with the numpy
 `pendjax.atlas.lookup`, which gives the same answers): labels are `Label.STABLE`,
 `UNSTABLE_REGION_EXISTS`, `NO_STABLE_REGION` (docs/model.md §5), `UNDECIDED` (the stored data do
 not decide; margin NaN) and `INVALID` (NaN input, or an out-of-range query with
-`out_of_range="nan"`).
+`out_of_range="nan"`). Outside a JAX transformation an answer also says where it was computed
+(`sweep`, `condition`, `clipped`, `nominal`; see `pendjax.atlas.lookup`).
 
 The margin is differentiable in the state and in the condition (`jax.grad` works: it is linear
 inside each simplex of an atlas cell), so a controller can use its gradient.
@@ -41,7 +42,26 @@ def _take(array, index):
     return array.at[index].get(mode="promise_in_bounds")
 
 
-JNP = interp.namespace(jnp, _take)
+@jax.custom_jvp
+def _rounded(product, query):
+    """`product` as rounded on its own. XLA:CPU contracts a multiply that feeds an add into one
+    fused multiply-add (always: no flag turns it off), which rounds once where numpy rounds
+    twice, so margins and the labels of states on an edge would differ from numpy's. The bits
+    pass through an exclusive-or with a value the compiler cannot prove zero (NaN ≠ NaN of the
+    query: 0 wherever the query has an answer; a NaN query is INVALID whatever its fields), which
+    keeps the multiply apart. Differentiable as the identity."""
+    bits = jnp.dtype(f"int{8 * product.dtype.itemsize}")
+    noise = (query != query).astype(bits)
+    return jax.lax.bitcast_convert_type(jax.lax.bitcast_convert_type(product, bits) ^ noise,
+                                        product.dtype)
+
+
+@_rounded.defjvp
+def _rounded_jvp(primals, tangents):
+    return _rounded(*primals), tangents[0]
+
+
+JNP = interp.namespace(jnp, _take, _rounded)
 """jax.numpy as the `xp` of `interp.evaluate`."""
 
 
@@ -54,14 +74,16 @@ _OK = 16
 lie in −8..7, so both come back exactly)."""
 
 
-@functools.partial(jax.jit, static_argnums=(0, 5, 6))
-def _evaluate(meta, data, beta_r, r, cond, out_of_range, undecided: bool):
+@functools.partial(jax.jit, static_argnums=(0, 5, 6, 7))
+def _evaluate(meta, data, beta_r, r, cond, out_of_range, undecided: bool, checked: bool):
     """(label int8, margin, undecided share or None, ok) of `interp.evaluate` over a batch.
 
     Each pass returns ONE array per query: XLA:CPU fuses a one-output body into a single loop,
     while with several outputs it splits the gathers into dozens of loops (3x slower). So the
     label (and the inside flag) ride exactly in the imaginary part of a complex margin, and the
-    undecided share, wanted by `assess` only, takes its own pass.
+    undecided share, wanted by `assess` only, takes its own pass. `checked`: a runtime error
+    (`equinox.error_if`) where a query lies outside, on the packed answer that every output
+    comes from (the label alone, or the share alone, still raises).
     """
     names = [k for k, v in cond.items() if v is not None]
     args = [jnp.asarray(a, dtype=float) for a in (beta_r, r, *(cond[k] for k in names))]
@@ -75,8 +97,12 @@ def _evaluate(meta, data, beta_r, r, cond, out_of_range, undecided: bool):
 
     z = _chunked(packed, args)
     ok = z.imag > _OK / 2
-    label = (z.imag - _OK * ok).astype(jnp.int8)
     share = _chunked(lambda *xs: answer(*xs)[2], args) if undecided else None
+    if checked:
+        message = f"query outside the axes of sweep {meta.name!r} (out_of_range='error')"
+        z = eqx.error_if(z, jnp.logical_not(ok), message)
+        share = None if share is None else eqx.error_if(share, jnp.logical_not(ok), message)
+    label = (z.imag - _OK * ok).astype(jnp.int8)
     return label, z.real, share, ok
 
 
@@ -116,11 +142,20 @@ class Atlas(contents.SweepContents):
 
     **Attributes:** `metas` (static `SweepMeta` of each sweep), `data` (their arrays, the pytree's
     leaves), `group` (the default sweep of `classify`, or None), `path`.
+
+    **Precision.** The answers are `Lookup`'s bit for bit (labels and margins) wherever the
+    arithmetic is float64: with x64 enabled, and, without it, for every call outside a JAX
+    transformation, which runs in float64 on the file's values (a scoped `jax.enable_x64`, the
+    global setting untouched) and returns float32 margins. Traced by `jit`/`grad`/`vmap`
+    without x64 the arithmetic is float32: margins to ~1e-7 rad/s, and a state that close to
+    an edge may get another label than `Lookup`'s.
     """
 
-    def __init__(self, metas: tuple, data: tuple, group: str | None = None, path: str = ""):
+    def __init__(self, metas: tuple, data: tuple, group: str | None = None, path: str = "",
+                 source: tuple | None = None):
         self.metas, self.data, self.group, self.path = tuple(metas), tuple(data), group, path
         self._index = {m.name: k for k, m in enumerate(self.metas)}
+        self._source, self._wide = source, {}  # the numpy (float64) data, and as float64 JAX
 
     def tree_flatten(self):
         return self.data, (self.metas, self.group, self.path)
@@ -138,8 +173,9 @@ class Atlas(contents.SweepContents):
         """
         sweeps = read_sweeps(path, group)
         metas = tuple(m for m, _ in sweeps.values())
-        data = tuple(jax.tree.map(jnp.asarray, d) for _, d in sweeps.values())
-        return cls(metas=metas, data=data, group=group, path=str(path))
+        source = tuple(d for _, d in sweeps.values())
+        data = tuple(jax.tree.map(jnp.asarray, d) for d in source)
+        return cls(metas=metas, data=data, group=group, path=str(path), source=source)
 
     @property
     def groups(self) -> tuple[str, ...]:
@@ -157,18 +193,23 @@ class Atlas(contents.SweepContents):
         - `beta_r`, `r`, and the condition axes `delta` (rad), `vx` (m/s), `slip_f`, `slip_r`,
           `load_shift` (fractions): arrays that broadcast together. An omitted axis takes the
           sweep's value where the sweep holds it fixed (or tied to another axis).
-        - `group`: the sweep to use; default the one given to `open`, else the first sweep (fewest
-          varying axes first, then file order) that takes these arguments and covers every query,
-          or where none covers all, the one covering most. Under `jit`/`grad`/`vmap` the values
-          are not known, so an atlas with several sweeps needs `group`.
-        - `out_of_range`: "error" (raise `OutOfRange`; under `jit`, an `equinox` runtime error),
-          "clip" or "nan"; see `pendjax.atlas.interp`.
+        - `group`: the sweep to use; default the one given to `open`, else chosen by coverage
+          (`pendjax.atlas.interp.choose`: the first sweep, fewest varying axes first, that holds
+          every query, an omitted axis it varies at the atlas's nominal value). Under
+          `jit`/`grad`/`vmap` the values are not known, so an atlas with several sweeps needs
+          `group`.
+        - `out_of_range`: "error" (raise `OutOfRange`; under `jit`, an `equinox` runtime error
+          on every output, the label alone included), "clip" or "nan"; see
+          `pendjax.atlas.interp`.
 
         **Returns:** `Classification(label, margin)`: int8 codes of `Label` and margins in rad/s
-        (> 0 inside; −inf where no column is stable; NaN where UNDECIDED or INVALID).
+        (> 0 inside; −inf where no column is stable; NaN where UNDECIDED or INVALID); outside a
+        JAX transformation also where it was computed (`sweep`, `condition`, `clipped`,
+        `nominal`).
         """
         cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
-        return Classification(*self._answer(beta_r, r, cond, group, out_of_range, False)[:2])
+        label, margin, _, where = self._answer(beta_r, r, cond, group, out_of_range, False)
+        return _answered(Classification(label, margin), where)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None,
                load_shift=None, group: str | None = None,
@@ -178,28 +219,49 @@ class Atlas(contents.SweepContents):
         **Returns:** `Assessment(label, margin, undecided)` (`undecided`: NaN where INVALID).
         """
         cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
-        return Assessment(*self._answer(beta_r, r, cond, group, out_of_range, True))
+        *answer, where = self._answer(beta_r, r, cond, group, out_of_range, True)
+        return _answered(Assessment(*answer), where)
 
     def _answer(self, beta_r, r, cond: dict, group, out_of_range: str, undecided: bool) -> tuple:
+        """(label, margin, undecided share or None, where: the arguments of `interp.answered`,
+        or None under a JAX transformation)."""
         interp.check_arguments(beta_r, r, cond)
         metas = dict(zip(self._index, self.metas))
         traced = _traced(beta_r, r, *cond.values())
-        name = group or self.group
+        name, nominal = group or self.group, ()
         if name is None and len(metas) > 1 and traced:
             raise ValueError(f"this atlas has several sweeps ({', '.join(metas)}): pass group= "
                              "when classify runs under jit, grad or vmap")
         if name is None or name not in metas:
-            name = interp.choose(interp.NUMPY, metas, np.asarray(beta_r), np.asarray(r),
-                                 _as_numpy(cond), name)
+            name, cond, nominal = interp.choose(interp.NUMPY, metas, np.asarray(beta_r),
+                                                np.asarray(r), _as_numpy(cond), name,
+                                                out_of_range)
         k = self._index[name]
-        label, margin, undecided, ok = _evaluate(self.metas[k], self.data[k], beta_r, r, cond,
-                                                 out_of_range, undecided)
+        meta = self.metas[k]
+        if traced or self._source is None or jax.config.read("jax_enable_x64"):
+            label, margin, share, ok = _evaluate(meta, self.data[k], beta_r, r, cond, out_of_range,
+                                                 undecided, traced and out_of_range == "error")
+        else:
+            label, margin, share, ok = self._float64(k, beta_r, r, cond, out_of_range, undecided)
+        if traced:
+            return label, margin, share, None
         if out_of_range == "error":
-            if traced:
-                margin = eqx.error_if(margin, jnp.logical_not(ok),
-                                      f"query outside the axes of sweep {name!r} "
-                                      "(out_of_range='error')")
-            else:
-                interp.check_inside(self.metas[k], np.asarray(ok), np.asarray(beta_r),
-                                    np.asarray(r), _as_numpy(cond))
-        return label, margin, undecided
+            interp.check_inside(meta, np.asarray(ok), np.asarray(beta_r), np.asarray(r),
+                                _as_numpy(cond))
+        return label, margin, share, (meta, beta_r, _as_numpy(cond), nominal)
+
+    def _float64(self, k: int, beta_r, r, cond: dict, out_of_range: str, undecided: bool):
+        """`_evaluate` of sweep `k` in float64 without x64 (a scoped `jax.enable_x64` on the
+        file's values), the margin and share returned as float32."""
+        with jax.enable_x64(True):
+            if k not in self._wide:
+                self._wide[k] = jax.tree.map(jnp.asarray, self._source[k])
+            label, margin, share, ok = _evaluate(self.metas[k], self._wide[k], beta_r, r, cond,
+                                                 out_of_range, undecided, False)
+            narrow = functools.partial(jnp.asarray, dtype=jnp.float32)
+            return label, narrow(margin), None if share is None else narrow(share), ok
+
+
+def _answered(answer, where):
+    """`answer` with where it was computed (`interp.answered`), unless traced (`where` None)."""
+    return answer if where is None else interp.answered(answer, *where)

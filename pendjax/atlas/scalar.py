@@ -42,6 +42,8 @@ class ScalarSweep:
         self._r_step, self._n_r = meta.r_step, meta.n_r
         self._share = interp.UNDECIDED_SHARE * meta.n_r
         self._plans: dict = {}
+        nominal = dict(meta.nominal)
+        self._nominal = tuple((_POSITION[d], d, nominal[d]) for d in meta.dims)
 
     def _plan(self, mask: tuple) -> tuple:
         """(varying axes, checks, strides) of the queries giving the arguments marked in `mask`:
@@ -88,6 +90,17 @@ class ScalarSweep:
         i = 0 if i < 0 else last if i > last else i
         ts.append((xc - axis[i]) / (axis[i + 1] - axis[i]))
         return (*self._decide(self._blend(index + i, ts, strides), r), ok)
+
+    def fill(self, values: tuple) -> tuple[tuple, tuple[str, ...]]:
+        """(`values` with each omitted axis that the sweep varies at its nominal value, those
+        axes), as `interp.fill_nominal`."""
+        missing = [(k, d, v) for k, d, v in self._nominal if values[k] is None]
+        if not missing:
+            return values, ()
+        filled = list(values)
+        for k, _, v in missing:
+            filled[k] = v
+        return tuple(filled), tuple(d for _, d, _ in missing)
 
     def covers(self, beta_r, r, values: tuple) -> bool:
         """Whether one query (arguments as `answer`'s) lies inside the sweep's axes, or has a
