@@ -262,10 +262,14 @@ def add_query(sub) -> None:
                        "NO_STABLE_REGION) from an atlas",
                        description="Label states (beta_r, r) at conditions by interpolating the "
                        "atlas's stability surfaces, with the signed margin in rad/s (positive "
-                       "inside: the yaw-rate distance to the nearer surface). One query from the "
-                       "flags, or a CSV of logged samples whose columns are named as the flags with "
-                       f"'_' ({', '.join(QUERY_ARGS)}); the output CSV adds the columns label and "
-                       "margin (rad/s). Units are SI (rad, rad/s, m/s, fractions) unless --deg.")
+                       "inside: the yaw-rate distance to the nearer surface), the sweep that "
+                       "answered and the condition it answered at (an omitted axis that the sweep "
+                       "varies is taken at the atlas's nominal value, and said so; a clipped "
+                       "input too). One query from the flags, or a CSV of logged samples whose "
+                       f"columns are named as the flags with '_' ({', '.join(QUERY_ARGS)}; other "
+                       "columns, such as a time, are passed through unread); the output CSV adds "
+                       "the columns " + ", ".join(ANSWER_COLUMNS) + " (SI units). Units are SI "
+                       "(rad, rad/s, m/s, fractions) unless --deg.")
     p.add_argument("file", type=pathlib.Path, help="atlas file (HDF5)")
     for name in QUERY_ARGS:
         p.add_argument("--" + name.replace("_", "-"), dest=name, type=_finite, default=None,
@@ -275,27 +279,34 @@ def add_query(sub) -> None:
                    "byte-order mark allowed; an empty or 'nan' cell is a missing value, labelled "
                    "INVALID)")
     p.add_argument("--out", type=pathlib.Path, default=None,
-                   help="write the CSV result here (default: stdout)")
+                   help="write the CSV result here (default: stdout; LF line endings)")
     p.add_argument("--deg", action="store_true",
                    help=f"{', '.join(ANGULAR)} in degrees or deg/s (flags and CSV columns); the "
-                   "margin stays in rad/s")
+                   "margin and the condition answered at stay in SI units")
     p.add_argument("--group", default=None, help="the sweep to use (default: chosen by coverage)")
     p.add_argument("--out-of-range", choices=("error", "clip", "nan"), default="error",
-                   help="queries outside the atlas's axes: fail (default), clamp onto the axes, or "
-                   "label INVALID")
+                   help="queries outside the atlas's axes: fail (default), clamp onto the axes (the "
+                   "answer names what it clipped), or label INVALID")
     p.add_argument("--json", action="store_true",
                    help="JSON instead of text/CSV: one object {label, code, margin, margin_units, "
-                   "sweep, query} for a single query; with --csv JSON Lines, one object per row "
-                   "(its columns as numbers, label, code, margin); margin null where not finite")
+                   "sweep, query, condition, clipped, nominal} for a single query; with --csv JSON "
+                   "Lines, one object per row (its columns: query columns as numbers, others as "
+                   "text; then label, code, margin, ...); margin null where not finite")
     p.set_defaults(func=run_query)
+
+
+ANSWER_COLUMNS = ("label", "margin", "sweep", *(f"condition_{a}" for a in cv.CONDITION_NAMES),
+                  "clipped", "nominal")
+"""The columns `pendjax atlas query --csv` adds after the input's: the answer, the sweep that
+gave it, the condition it was computed at (SI), the inputs clipped onto the sweep and the axes
+taken at the nominal value (names separated by spaces)."""
 
 
 def run_query(args) -> int:
     import csv
 
-    import numpy as np
-
     from .atlas.lookup import Label, Lookup
+    from .atlas.report import query_json
 
     scale = {k: (math.pi / 180 if args.deg and k in ANGULAR else 1.0) for k in QUERY_ARGS}
     flags = {k: getattr(args, k) for k in QUERY_ARGS if getattr(args, k) is not None}
@@ -310,48 +321,59 @@ def run_query(args) -> int:
     try:
         if args.csv is None:
             q = {k: v * scale[k] for k, v in flags.items()}
-            label, margin = lookup.classify(**q, **opts)
-            sweep = lookup.sweep_for(**q, group=args.group)
+            answer = lookup.classify(**q, **opts)
             if args.json:
-                from .atlas.report import query_json
-
-                print(_json(query_json(label, margin, sweep, q)))
-                return 0
-            print(f"{label.name} margin {margin:+.6g} rad/s (sweep {sweep})")
+                print(_json(query_json(*answer, answer.sweep, q, condition=answer.condition,
+                                       clipped=answer.clipped, nominal=answer.nominal)))
+            else:
+                print(f"{answer.label.name} margin {answer.margin:+.6g} rad/s ({answer.where()})")
             return 0
-        header, rows, values = read_samples(args.csv)
-        q = {c: values[c] * scale[c] for c in header}
-        label, margin = lookup.classify(**q, **opts)
-        sweep = lookup.sweep_for(**q, group=args.group) if args.json and rows else None
+        reserved = {*ANSWER_COLUMNS, *query_json(0, 0.0, "", {}, condition={})}
+        header, rows, values = read_samples(args.csv, reserved)
+        unread = [c for c in header if c not in QUERY_ARGS]
+        if unread:
+            print(f"pendjax: note: {args.csv}: column(s) {', '.join(unread)} are not query "
+                  "arguments; passed through unread", file=sys.stderr)
+        answer = lookup.classify(**{c: values[c] * scale[c] for c in values}, **opts)
     except ValueError as err:
         raise CliError(str(err)) from None
+    condition = {k: v.tolist() for k, v in answer.condition.items()}
+    moved = {k: v.tolist() for k, v in answer.moved.items()}
+    clipped = [[k for k, mask in moved.items() if mask[i]] for i in range(len(rows))]
     out = open(args.out, "w", newline="") if args.out else sys.stdout
     try:
+        labels, margins = answer.label.tolist(), answer.margin.tolist()
         if args.json:
-            from .atlas.report import query_json
-
-            for k, (lab, m) in enumerate(zip(label.tolist(), margin.tolist())):
-                given = {c: (None if np.isnan(values[c][k]) else float(values[c][k])) for c in header}
-                out.write(_json({**given, **query_json(lab, m, sweep)}) + "\n")
+            for i, row in enumerate(rows):
+                given = {c: (values[c][i] if c in values else cell) for c, cell in zip(header, row)}
+                given = {c: None if isinstance(v, float) and math.isnan(v) else v
+                         for c, v in given.items()}
+                at = {k: v[i] for k, v in condition.items()}
+                out.write(_json({**given, **query_json(labels[i], margins[i], answer.sweep,
+                                                       condition=at, clipped=clipped[i],
+                                                       nominal=answer.nominal)}) + "\n")
             return 0
-        writer = csv.writer(out)
-        writer.writerow(header + ["label", "margin"])
-        for row, lab, m in zip(rows, label.tolist(), margin.tolist()):
-            writer.writerow(row + [Label(lab).name, repr(m)])
+        writer = csv.writer(out, lineterminator="\n")
+        writer.writerow(header + list(ANSWER_COLUMNS))
+        for i, row in enumerate(rows):
+            writer.writerow(row + [Label(labels[i]).name, repr(margins[i]), answer.sweep,
+                                   *(repr(v[i]) for v in condition.values()),
+                                   " ".join(clipped[i]), " ".join(answer.nominal)])
     finally:
         if args.out:
             out.close()
     return 0
 
 
-def read_samples(path: pathlib.Path):
-    """(header, rows, column → float64 values) of a CSV file of queries.
+def read_samples(path: pathlib.Path, reserved=frozenset()):
+    """(header, rows, query column → float64 values) of a CSV file of queries.
 
-    The header names each column once, among `QUERY_ARGS`, with beta_r and r (a UTF-8 byte-order
-    mark, as spreadsheet programs write, and blanks around names are dropped); every row has one
-    cell per column; a cell is a finite number, or empty or "nan" (a missing value: the query
-    is labelled INVALID); blank lines are skipped. Raises `CliError` naming the file, the line
-    and the column otherwise.
+    The header names each column once (a UTF-8 byte-order mark, as spreadsheet programs write,
+    and blanks around names are dropped), beta_r and r among them; columns named as
+    `QUERY_ARGS` are read, the others (a time, a note) are kept as text, but none may take a
+    name in `reserved` (the output's). Every row has one cell per column; a query cell is a
+    finite number, or empty or "nan" (a missing value: the query is labelled INVALID); blank
+    lines are skipped. Raises `CliError` naming the file, the line and the column otherwise.
     """
     import csv
 
@@ -374,31 +396,33 @@ def read_samples(path: pathlib.Path):
     (_, header), rows = lines[0], lines[1:]
     header = [c.strip() for c in header]
     for k, c in enumerate(header):
-        if c not in QUERY_ARGS:
-            raise CliError(f"{path} line 1: unknown column {c!r}; columns are among "
-                           f"{', '.join(QUERY_ARGS)}")
         if c in header[:k]:
             raise CliError(f"{path} line 1: column {c!r} appears twice")
+        if c in reserved:
+            raise CliError(f"{path} line 1: column {c!r} is a name the output adds; rename it")
     missing = [c for c in ("beta_r", "r") if c not in header]
     if missing:
         raise CliError(f"{path} line 1: no column {missing[0]!r}; beta_r and r are required")
-    values = np.full((len(header), len(rows)), np.nan)
+    read = {k: c for k, c in enumerate(header) if c in QUERY_ARGS}
+    values = {c: np.full(len(rows), np.nan) for c in read.values()}
     for i, (number, row) in enumerate(rows):
         if len(row) != len(header):
+            where = (f"column {header[len(row)]} has no value" if len(row) < len(header) else
+                     f"field {len(header) + 1} has no column")
             raise CliError(f"{path} line {number}: {len(row)} field(s), the header has "
-                           f"{len(header)} ({', '.join(header)})")
-        for k, cell in enumerate(row):
-            text = cell.strip()
+                           f"{len(header)} ({', '.join(header)}): {where}")
+        for k, c in read.items():
+            text = row[k].strip()
             try:
                 x = float(text) if text else math.nan
             except ValueError:
-                raise CliError(f"{path} line {number}, column {header[k]}: {cell!r} is not a "
+                raise CliError(f"{path} line {number}, column {c}: {row[k]!r} is not a "
                                "number") from None
             if math.isinf(x):
-                raise CliError(f"{path} line {number}, column {header[k]}: {cell!r} is not a "
+                raise CliError(f"{path} line {number}, column {c}: {row[k]!r} is not a "
                                "finite number")
-            values[k, i] = x
-    return header, [row for _, row in rows], dict(zip(header, values))
+            values[c][i] = x
+    return header, [row for _, row in rows], values
 
 
 # -- atlas explore ---------------------------------------------------------------------------------

@@ -261,11 +261,14 @@ def describe_json(atlas) -> dict:
     }
 
 
-def query_json(label, margin, sweep: str | None = None, query: dict | None = None) -> dict:
+def query_json(label, margin, sweep: str | None = None, query: dict | None = None, *,
+               condition: dict | None = None, clipped=(), nominal=()) -> dict:
     """One `pendjax atlas query --json` answer: `label` (the `Label` name), `code` (its int8
     code), `margin` (rad/s; null where NaN or infinite: UNDECIDED, INVALID, or no stable column),
-    `margin_units`, and where given `sweep` (the sweep that answered) and `query` (the inputs, SI
-    units)."""
+    `margin_units`, and where given `sweep` (the sweep that answered), `query` (the inputs, SI
+    units), `condition` (each condition axis at the value the answer was computed at, SI; null
+    where INVALID), `clipped` (the inputs moved onto the sweep with `--out-of-range clip`) and
+    `nominal` (the omitted axes the sweep varies, taken at the atlas's nominal value)."""
     from ..conventions import Label
 
     code = int(label)
@@ -275,4 +278,7 @@ def query_json(label, margin, sweep: str | None = None, query: dict | None = Non
         out["sweep"] = sweep
     if query is not None:
         out["query"] = {k: _number(v) for k, v in query.items()}
+    if condition is not None:
+        out["condition"] = {k: _number(v) for k, v in condition.items()}
+        out["clipped"], out["nominal"] = list(clipped), list(nominal)
     return out
