@@ -65,7 +65,10 @@ class Axis:
 
 DELTA = Axis("delta", "δ", "rad", "front steering angle (> 0 to the left)", -math.pi / 2,
              math.pi / 2)
-VX = Axis("vx", "v_x", "m/s", "forward speed", 0.0, math.inf)
+VX = Axis("vx", "v_x", "m/s", "forward speed", 0.1, 1000.0, (True, True))
+"""Forward speed, physical range [0.1, 1000] m/s: near 0 the (β_r, r) model's 1/v_x terms grow
+without bound (and overflow), and no car runs above it (the other parameters' ranges:
+`pendjax._validate.PHYSICAL_BOUNDS`)."""
 SLIP_F = Axis("slip_f", "s_f", "1", "front slip ratio (> 0 traction, < 0 braking, -1 locked)",
               -1.0, 1.0, (True, True))
 SLIP_R = Axis("slip_r", "s_r", "1", "rear slip ratio (> 0 traction, < 0 braking, -1 locked)",

@@ -12,23 +12,28 @@ import jax
 import jax.numpy as jnp
 
 from . import conventions as cv
-from ._validate import check, check_axis
+from ._validate import check, check_axis, check_physical
 
 G = 9.81
 """Gravitational acceleration, m/s² (docs/model.md §2)."""
 
 
+VEHICLE_QUANTITIES = {"m": "mass", "Iz": "yaw_inertia", "lf": "length", "lr": "length",
+                      "h": "height", "T": "length", "Rw": "length", "Iw": "wheel_inertia"}
+"""`Vehicle` field → its quantity in `pendjax._validate.PHYSICAL_BOUNDS`."""
+
+
 class Vehicle(eqx.Module):
     """Rigid-body parameters of a planar car.
 
-    **Arguments:**
-    - `m`: mass, kg (> 0).
-    - `Iz`: yaw moment of inertia about the mass centre, kg m² (> 0).
-    - `lf`, `lr`: mass centre to front / rear axle, m (> 0).
-    - `h`: mass-centre height above ground, m (≥ 0); used by load transfer.
-    - `T`: track width, m (> 0); two-track model only.
-    - `Rw`: effective wheel rolling radius, m (> 0).
-    - `Iw`: spin inertia of one wheel, kg m² (> 0).
+    **Arguments** (each within its physical range, `pendjax._validate.PHYSICAL_BOUNDS`):
+    - `m`: mass, kg, in [1, 1e+06].
+    - `Iz`: yaw moment of inertia about the mass centre, kg m², in [0.001, 1e+09].
+    - `lf`, `lr`: mass centre to front / rear axle, m, in [0.001, 100].
+    - `h`: mass-centre height above ground, m, in [0, 100]; used by load transfer.
+    - `T`: track width, m, in [0.001, 100]; two-track model only.
+    - `Rw`: effective wheel rolling radius, m, in [0.001, 100].
+    - `Iw`: spin inertia of one wheel, kg m², in [1e-06, 1e+05].
     """
 
     m: jax.Array | float
@@ -44,6 +49,7 @@ class Vehicle(eqx.Module):
         for name in ("m", "Iz", "lf", "lr", "T", "Rw", "Iw"):
             check("Vehicle", name, getattr(self, name), lambda a: a > 0, "> 0")
         check("Vehicle", "h", self.h, lambda a: a >= 0, ">= 0")
+        check_physical("Vehicle", self, VEHICLE_QUANTITIES)
 
     @property
     def l(self):
@@ -56,7 +62,7 @@ class Condition(eqx.Module):
 
     **Arguments:**
     - `delta`: front steering angle, rad, > 0 to the left.
-    - `vx`: forward speed, m/s (> 0).
+    - `vx`: forward speed, m/s, in [0.1, 1000] (`conventions.VX`).
     - `slip_f`, `slip_r`: front / rear slip ratio in [−1, 1]; > 0 traction, < 0 braking,
       −1 a locked wheel.
     - `load_shift`: ΔF, fraction of the vehicle weight moved from the front axle onto the rear

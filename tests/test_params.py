@@ -28,11 +28,13 @@ def test_bad_vehicle_names_parameter_and_value(kwargs, match):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(vx=0.0), r"Condition\.vx must be > 0 m/s, got 0\.0"),
-        (dict(vx=jnp.array([10.0, -3.0])), r"Condition\.vx must be > 0 m/s, got \[-3\.0\]"),
+        (dict(vx=0.0), r"Condition\.vx must be in \[0\.1, 1000\] m/s, got 0\.0"),
+        (dict(vx=jnp.array([10.0, -3.0])), r"Condition\.vx must be in \[0\.1, 1000\] m/s, got "
+                                           r"\[-3\.0\]"),
         (dict(slip_f=1.5), r"Condition\.slip_f must be in \[-1, 1\], got 1\.5"),
         (dict(slip_r=float("nan")), r"Condition\.slip_r must be a finite number"),
-        (dict(vx=float("inf")), r"Condition\.vx must be a finite number > 0 m/s, got inf"),
+        (dict(vx=float("inf")), r"Condition\.vx must be a finite number in \[0\.1, 1000\] m/s, "
+                                r"got inf"),
         (dict(delta=jnp.array([0.0, jnp.inf])), r"Condition\.delta must be a finite number.*\[inf\]"),
         (dict(load_shift=1.2), r"Condition\.load_shift must be in \(-1, 1\)"),
     ],

@@ -285,7 +285,7 @@ COMBINED = MF52.replace("PVY2                     = 0", "PVY2 = 0\nRBY1 = 5\nRCY
         (MF52, "FNOMIN                   = 4000", "FNOMIN = 'heavy'",
          r"\[VERTICAL\] FNOMIN = 'heavy': must be a number"),
         (MF52, "FNOMIN                   = 4000", "FNOMIN = 0",
-         r"\[VERTICAL\] FNOMIN = 0\.0: nominal load must be > 0"),
+         r"\[VERTICAL\] FNOMIN = 0\.0: nominal load must be in \(0, 1e\+07\] N"),
         (MF52, "PKX1                     = 21.51", "PKX1     21.51",
          r":\d+: \[LONGITUDINAL_COEFFICIENTS\] malformed line 'PKX1"),
         (MF52, "PKX1                     = 21.51", "PKX1 = 21.51 22",

@@ -62,12 +62,16 @@ def expected(value, ok) -> str:
 # -- parameters, options, grids --------------------------------------------------------------------
 
 FIELDS = [
-    ("Vehicle.m", lambda v: pj.Vehicle(m=v, Iz=3500.0, lf=1.3, lr=1.5), lambda x: x > 0),
-    ("Vehicle.h", lambda v: pj.Vehicle(m=2000.0, Iz=3500.0, lf=1.3, lr=1.5, h=v), lambda x: x >= 0),
-    ("Condition.vx", lambda v: pj.Condition(vx=v), lambda x: x > 0),
+    ("Vehicle.m", lambda v: pj.Vehicle(m=v, Iz=3500.0, lf=1.3, lr=1.5), lambda x: 1 <= x <= 1e6),
+    ("Vehicle.h", lambda v: pj.Vehicle(m=2000.0, Iz=3500.0, lf=1.3, lr=1.5, h=v),
+     lambda x: 0 <= x <= 100),
+    ("Vehicle.Iz", lambda v: pj.Vehicle(m=2000.0, Iz=v, lf=1.3, lr=1.5), lambda x: 1e-3 <= x <= 1e9),
+    ("Condition.vx", lambda v: pj.Condition(vx=v), lambda x: 0.1 <= x <= 1000),
     ("Condition.slip_f", lambda v: pj.Condition(slip_f=v), lambda x: -1 <= x <= 1),
     ("Condition.delta", lambda v: pj.Condition(delta=v), lambda x: abs(x) < math.pi / 2),
-    ("MagicFormula.mu", lambda v: pj.tires.MagicFormula(B=10.0, C=1.9, E=0.97, mu=v), lambda x: x > 0),
+    ("MagicFormula.mu", lambda v: pj.tires.MagicFormula(B=10.0, C=1.9, E=0.97, mu=v),
+     lambda x: 0 < x <= 5),
+    ("MagicFormula.B", lambda v: pj.tires.MagicFormula(B=v, C=1.9, E=0.97), lambda x: 0 < x <= 1e3),
     ("RegionOptions.dt", lambda v: RegionOptions(dt=v), lambda x: x > 0),
     ("RegionOptions.horizon.t_max", lambda v: RegionOptions(horizon=(20.0, 5.0, v)),
      lambda x: x >= 5.0),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .._validate import check
+from .._validate import check, check_physical
 from ..fastmath import EXACT
 from .base import AbstractTire, safe_norm
 
@@ -13,13 +13,14 @@ from .base import AbstractTire, safe_norm
 class Fiala(AbstractTire):
     """Fiala brush tire: parabolic pressure, closed form, with a documented combined-slip form.
 
-    **Arguments:**
-    - `C_alpha`: cornering stiffness at the reference load `Fz0`, N/rad (> 0); same convention as
-      `Linear`, so the two agree at small α.
-    - `mu`: friction coefficient (> 0), the saturation level |F| = μ F_z.
-    - `C_s`: longitudinal slip stiffness at `Fz0`, N per unit slip (> 0); `None` (default) takes
-      `C_alpha` (the isotropic brush, whose two stiffnesses are equal).
-    - `Fz0`: reference load, N (> 0). The default 1 N makes the stiffnesses per newton of load.
+    **Arguments** (ranges: `pendjax._validate.PHYSICAL_BOUNDS`):
+    - `C_alpha`: cornering stiffness at the reference load `Fz0`, N/rad, in (0, 1e+09]; same
+      convention as `Linear`, so the two agree at small α.
+    - `mu`: friction coefficient, in (0, 5], the saturation level |F| = μ F_z.
+    - `C_s`: longitudinal slip stiffness at `Fz0`, N per unit slip, in (0, 1e+09]; `None`
+      (default) takes `C_alpha` (the isotropic brush, whose two stiffnesses are equal).
+    - `Fz0`: reference load, N, in (0, 1e+07]. The default 1 N makes the stiffnesses per newton
+      of load.
 
     **Pure lateral slip** (s = 0), with C = C_alpha·F_z/F_z0 and λ = C |tan α|/(3 μ F_z):
 
@@ -53,6 +54,8 @@ class Fiala(AbstractTire):
         if self.C_s is not None:
             check("Fiala", "C_s", self.C_s, lambda a: a > 0, "> 0")
         check("Fiala", "Fz0", self.Fz0, lambda a: a > 0, "> 0")
+        check_physical("Fiala", self, {"C_alpha": "stiffness", "mu": "friction", "C_s": "stiffness",
+                                       "Fz0": "load"})
 
     def sliding_angle(self):
         """α_sl = atan(3 μ F_z0/C_alpha), rad: full sliding in pure lateral slip (any F_z)."""

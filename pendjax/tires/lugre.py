@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._validate import check
+from .._validate import check, check_physical
 from ..fastmath import EXACT
 from .base import AbstractTire, safe_norm
 
@@ -113,7 +113,10 @@ class _PatchState(NamedTuple):
 class HybridLuGre(AbstractTire):
     """The paper's hybrid physical/dynamic tire (Yi et al. 2012, model [16]), steady state.
 
-    **Arguments** (defaults: the dry-asphalt substitute set of docs/paper.md §4):
+    **Arguments** (defaults: the dry-asphalt substitute set of docs/paper.md §4; each within its
+    physical range, `pendjax._validate.PHYSICAL_BOUNDS`: σ0 in (0, 1e+06] 1/m, σ2 in [0, 1000]
+    s/m, μ in (0, 5], v_s in (0, 1000] m/s, lengths in [0.001, 100] m, F_n0 in (0, 1e+07] N,
+    the Stribeck exponent in (0, 10]):
     - `sigma0x`, `sigma0y`: normalised bristle stiffness σ0 along x and y, 1/m (150, 100).
     - `sigma2x`, `sigma2y`: normalised viscous (sliding) damping σ2, s/m (0, 0). σ1 has no
       steady-state effect and is not a parameter.
@@ -192,6 +195,11 @@ class HybridLuGre(AbstractTire):
             ("mu_load", lambda a: (a > -1) & (a < 1), "in (-1, 1)"),
         ):
             check("HybridLuGre", name, getattr(self, name), ok, allowed)
+        check_physical("HybridLuGre", self, {
+            "sigma0x": "bristle_stiffness", "sigma0y": "bristle_stiffness",
+            "sigma2x": "bristle_damping", "sigma2y": "bristle_damping", "mu_s": "friction",
+            "mu_c": "friction", "v_s": "slip_speed", "L": "length", "W": "length", "Fn0": "load",
+            "stribeck_exponent": "exponent"})
 
     # -- shared kinematics and partition ----------------------------------------------------------
 

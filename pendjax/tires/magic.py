@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._validate import check
+from .._validate import check, check_physical
 from ..fastmath import EXACT
 from .base import AbstractTire
 from .mf_from_tir import magic_formula_parameters
@@ -50,6 +50,13 @@ _KAPPA_DENOMINATOR_MIN = 1e-6
 
 def _finite(owner, name, value):
     check(owner, name, value, np.isfinite, "")
+
+
+def _coefficients(owner, obj, names):
+    """Each of `names` finite, then within the MF coefficient range (`PHYSICAL_BOUNDS`)."""
+    for name in names:
+        _finite(owner, name, getattr(obj, name))
+    check_physical(owner, obj, dict.fromkeys(names, "mf_coefficient"))
 
 
 def _phase(u, E, math):
@@ -101,10 +108,12 @@ class MF52Load(eqx.Module):
 
     with α_y = α + S_Hy and κ_x = κ + S_Hx.
 
-    **Arguments:** `Fz0` nominal load, N (> 0); `Ky2` (≠ 0; `None` holds B_y at its nominal
-    value: K_y ∝ mu_y F_z), `Ky4` (default 2, its MF 5.2 value); `mux` (> 0; `None` takes the
-    MagicFormula's `mu`); the others dimensionless and finite, default 0 (no dependence, no
-    shift). Shifts S_H are in the units of the slip (rad for α_y), S_V per newton of load.
+    **Arguments:** `Fz0` nominal load, N, in (0, 1e+07]; `Ky2` (≠ 0; `None` holds B_y at its
+    nominal value: K_y ∝ mu_y F_z), `Ky4` (default 2, its MF 5.2 value); `mux` (a friction
+    coefficient, in (0, 5]; `None` takes the MagicFormula's `mu`); the others dimensionless,
+    default 0 (no dependence, no shift). Shifts S_H are in the units of the slip (rad for α_y),
+    S_V per newton of load. Every coefficient but `Fz0` and `mux` lies in [-1e+04, 1e+04]
+    (`pendjax._validate.PHYSICAL_BOUNDS`).
     """
 
     Fz0: jax.Array | float
@@ -135,9 +144,9 @@ class MF52Load(eqx.Module):
             check("MF52Load", "Ky2", self.Ky2, lambda a: a != 0, "!= 0")
         if self.mux is not None:
             check("MF52Load", "mux", self.mux, lambda a: a > 0, "> 0")
-        for f in dataclasses.fields(self):
-            if f.name not in ("Fz0", "Ky2", "mux"):
-                _finite("MF52Load", f.name, getattr(self, f.name))
+        check_physical("MF52Load", self, {"Fz0": "load", "mux": "friction", "Ky2": "mf_coefficient"})
+        _coefficients("MF52Load", self, [f.name for f in dataclasses.fields(self)
+                                         if f.name not in ("Fz0", "Ky2", "mux")])
 
     def dfz(self, Fz):
         """Relative load change (F_z − F_z0)/F_z0."""
@@ -177,7 +186,7 @@ class MFCombinedX(eqx.Module):
 
     **Arguments:** `B1` (RBX1·LXAL, > 0), `B2` (RBX2), `C` (RCX1; its sign does not matter, cos
     being even), `E` (REX1), `E_dfz` (REX2), `SH` (RHX1, rad); α and κ are the formula's slips
-    (`MagicFormula`); finite values.
+    (`MagicFormula`); each in [-1e+04, 1e+04] but `B1`, in (0, 1000] (`PHYSICAL_BOUNDS`).
     """
 
     B1: jax.Array | float
@@ -189,8 +198,8 @@ class MFCombinedX(eqx.Module):
 
     def __check_init__(self):
         check("MFCombinedX", "B1", self.B1, lambda a: a > 0, "> 0")
-        for name in ("C", "B2", "E", "E_dfz", "SH"):
-            _finite("MFCombinedX", name, getattr(self, name))
+        check_physical("MFCombinedX", self, {"B1": "mf_stiffness"})
+        _coefficients("MFCombinedX", self, ("C", "B2", "E", "E_dfz", "SH"))
 
     def weight(self, a, k, dfz, math=EXACT):
         """G_xα at slip angle `a`, slip `k` and relative load change `dfz`."""
@@ -211,7 +220,7 @@ class MFCombinedY(eqx.Module):
 
     **Arguments:** `B1` (RBY1·LYKA, > 0), `B2` (RBY2), `B3` (RBY3, rad), `C` (RCY1, any sign), `E`
     (REY1), `E_dfz` (REY2), `SH` (RHY1), `SH_dfz` (RHY2), `V1`, `V2` (RVY1·LVYKA, RVY2·LVYKA),
-    `V4` (RVY4), `V5` (RVY5), `V6` (RVY6); finite values.
+    `V4` (RVY4), `V5` (RVY5), `V6` (RVY6); each in [-1e+04, 1e+04] but `B1`, in (0, 1000].
     """
 
     B1: jax.Array | float
@@ -230,9 +239,9 @@ class MFCombinedY(eqx.Module):
 
     def __check_init__(self):
         check("MFCombinedY", "B1", self.B1, lambda a: a > 0, "> 0")
-        for f in dataclasses.fields(self):
-            if f.name != "B1":
-                _finite("MFCombinedY", f.name, getattr(self, f.name))
+        check_physical("MFCombinedY", self, {"B1": "mf_stiffness"})
+        _coefficients("MFCombinedY", self, [f.name for f in dataclasses.fields(self)
+                                            if f.name != "B1"])
 
     def weight(self, a, k, dfz, math=EXACT):
         """G_yκ at slip angle `a`, slip `k` and relative load change `dfz`."""
@@ -251,8 +260,9 @@ class MagicFormula(AbstractTire):
     """Magic Formula tire: simplified (B, C, E, D = μ F_z) or MF 5.2 / 6.1 with `load`.
 
     **Arguments:**
-    - `B`, `C`, `E`: lateral stiffness (> 0), shape (> 0) and curvature (≤ 1) factors.
-    - `mu`: peak friction coefficient (> 0).
+    - `B`, `C`, `E`: lateral stiffness (in (0, 1000] 1/rad), shape (in (0, 10]) and curvature
+      (in [-1000, 1]) factors (`pendjax._validate.PHYSICAL_BOUNDS`).
+    - `mu`: peak friction coefficient, in (0, 5].
     - `Bx`, `Cx`, `Ex`: longitudinal factors; `None` takes the lateral value.
     - `load`: an `MF52Load` (load dependence and shifts; `B`, `E`, `mu`, `Bx`, `Ex` are then their
       values at its nominal load), or `None`: fixed coefficients, force linear in F_z.
@@ -286,6 +296,10 @@ class MagicFormula(AbstractTire):
             value = getattr(self, name + "x", None) if name != "mu" else None
             if value is not None:
                 check("MagicFormula", name + "x", value, ok, allowed)
+        check_physical("MagicFormula", self, {"B": "mf_stiffness", "C": "mf_shape",
+                                              "E": "mf_curvature", "mu": "friction",
+                                              "Bx": "mf_stiffness", "Cx": "mf_shape",
+                                              "Ex": "mf_curvature"})
         if not isinstance(self.mf_slips, bool):
             raise TypeError(f"MagicFormula.mf_slips must be True or False, got {self.mf_slips!r}")
 
@@ -308,10 +322,15 @@ class MagicFormula(AbstractTire):
         """
         tir = source if isinstance(source, TirFile) else read_tir(source)
         p = magic_formula_parameters(tir, side)
-        gx = None if p["gx"] is None else MFCombinedX(**p["gx"])
-        gy = None if p["gy"] is None else MFCombinedY(**p["gy"])
-        tire = cls(B=p["B"], C=p["C"], E=p["E"], mu=p["mu"], Bx=p["Bx"], Cx=p["Cx"], Ex=p["Ex"],
-                   load=MF52Load(**p["load"]), gx=gx, gy=gy, mf_slips=p["mf_slips"])
+        try:  # a coefficient outside its physical range: name the file
+            gx = None if p["gx"] is None else MFCombinedX(**p["gx"])
+            gy = None if p["gy"] is None else MFCombinedY(**p["gy"])
+            tire = cls(B=p["B"], C=p["C"], E=p["E"], mu=p["mu"], Bx=p["Bx"], Cx=p["Cx"],
+                       Ex=p["Ex"], load=MF52Load(**p["load"]), gx=gx, gy=gy,
+                       mf_slips=p["mf_slips"])
+        except ValueError as err:
+            raise ValueError(f"{tir.path}: {err} (from its coefficients; pendjax.tires."
+                             "mf_from_tir says which keys give it)") from None
         if p["transform"] == "mirror":
             return tire.mirrored()
         if p["transform"] == "symmetric":

@@ -2,7 +2,7 @@
 combined slip at zero camber), with every check and every sign convention in one place.
 
 `magic_formula_parameters` returns plain numbers; `pendjax.tires.magic` builds the pytree from them
-(`MagicFormula.from_tir`), so this module imports only the parser.
+(`MagicFormula.from_tir`), so this module imports only the parser and the physical bounds.
 
 **Read** (defaults in parentheses; a key written with no value counts as absent):
 - [MODEL] FITTYP (5: MF-Tyre 5.0/5.1, 6 or 21: MF 5.2, 61: MF 6.1, 62: MF 6.2; anything else
@@ -82,7 +82,10 @@ import math as _m
 import re
 import warnings
 
+from .._validate import PHYSICAL_BOUNDS
 from .tir import TirFile, unit_factors
+
+_LOAD, _FRICTION = PHYSICAL_BOUNDS["load"], PHYSICAL_BOUNDS["friction"]
 
 MF_VERSIONS = {5: "5.0", 6: "5.2", 21: "5.2", 61: "6.1", 62: "6.2"}
 """FITTYP values read, and the MF-Tyre version each denotes (21: MF-Swift 1.x, based on 5.2)."""
@@ -264,7 +267,8 @@ def _parameters(tir: _ReadLog, side) -> dict:
     transform = _side_transform(tir, side)
 
     fnomin = r.number("VERTICAL", "FNOMIN")
-    r.require(fnomin > 0, "VERTICAL", "FNOMIN", "nominal load must be > 0")
+    r.require(bool(_LOAD.contains(fnomin * units["FORCE"])), "VERTICAL", "FNOMIN",
+              f"nominal load must be {_LOAD.allowed}")
     r.require(r.scale("LFZO") > 0, _SCALE, "LFZO", "nominal-load scale factor must be > 0")
     Fz0 = fnomin * units["FORCE"] * r.scale("LFZO")
     lon = lambda key, default=0.0: r.number(_LON, key, default)
@@ -275,6 +279,8 @@ def _parameters(tir: _ReadLog, side) -> dict:
     r.require(Cx > 0, _LON, "PCX1", "shape factor C_x = PCX1·LCX must be > 0", "LCX")
     Dx0 = lon("PDX1", None) * r.scale("LMUX")
     r.require(Dx0 != 0, _LON, "PDX1", "peak factor D_x = PDX1·LMUX must not be 0", "LMUX")
+    r.require(abs(Dx0) <= _FRICTION.hi, _LON, "PDX1",
+              f"peak friction |D_x| = |PDX1·LMUX| must be <= {_FRICTION.hi:g}", "LMUX")
     sgn_dx = _m.copysign(1.0, Dx0)
     Kx1 = lon("PKX1", None)
     r.require(Kx1 * r.scale("LKX") > 0, _LON, "PKX1",
@@ -287,6 +293,8 @@ def _parameters(tir: _ReadLog, side) -> dict:
     r.require(C > 0, _LAT, "PCY1", "shape factor C_y = PCY1·LCY must be > 0", "LCY")
     D0 = lat("PDY1", None) * r.scale("LMUY")
     r.require(D0 != 0, _LAT, "PDY1", "peak factor D_y = PDY1·LMUY must not be 0", "LMUY")
+    r.require(abs(D0) <= _FRICTION.hi, _LAT, "PDY1",
+              f"peak friction |D_y| = |PDY1·LMUY| must be <= {_FRICTION.hi:g}", "LMUY")
     sgn_d = _m.copysign(1.0, D0)
     Ky2, Ky4 = lat("PKY2", None), lat("PKY4", 2.0)
     r.require(Ky2 != 0, _LAT, "PKY2",
