@@ -732,7 +732,7 @@ def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | 
     if len(metas) == 1:
         return next(iter(metas)), cond, ()
     nan = xp.logical_not(xp.isfinite(_probe(xp, beta_r, r, cond)))
-    best, best_count, reasons = None, -1, []
+    best, best_count, tried = None, -1, []
     for meta in sorted(metas.values(), key=lambda m: len(m.dims)):
         filled, nominal = fill_nominal(meta, cond)
         ok = inside(xp, meta, beta_r, r, filled) | nan
@@ -741,9 +741,9 @@ def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | 
             return meta.name, filled, nominal
         if count > best_count:
             best, best_count = (meta.name, filled, nominal), count
-        reasons.append(why_not(meta, beta_r, r, filled, nominal))
+        tried.append((meta, filled, nominal))
     if out_of_range == "error":
-        raise OutOfRange(refusal(reasons))
+        raise OutOfRange(refusal([why_not(m, beta_r, r, c, n) for m, c, n in tried]))
     return best
 
 
@@ -756,8 +756,7 @@ def why_not(meta: SweepMeta, beta_r, r, cond: dict, nominal: tuple[str, ...]) ->
 
 def refusal(reasons: list[str]) -> str:
     """The message of a query that no sweep holds: why each sweep cannot answer it."""
-    return ("no sweep of this atlas holds this query: " + "; ".join(reasons) + "; pass "
-            "out_of_range='clip' or 'nan' (CLI: --out-of-range) to accept such queries")
+    return "no sweep of this atlas holds this query: " + "; ".join(reasons) + ACCEPT
 
 
 def fill_nominal(meta: SweepMeta, cond: dict) -> tuple[dict, tuple[str, ...]]:
@@ -784,6 +783,10 @@ def _probe(xp, beta_r, r, cond: dict):
     return out
 
 
+ACCEPT = "; pass out_of_range='clip' or 'nan' (CLI: --out-of-range) to accept such queries"
+"""The end of an `OutOfRange` message: how to accept such queries."""
+
+
 class OutOfRange(ValueError):
     """A query outside the atlas's axes with `out_of_range="error"`."""
 
@@ -791,5 +794,4 @@ class OutOfRange(ValueError):
 def check_inside(meta: SweepMeta, inside_mask, beta_r, r, cond: dict) -> None:
     """Raise `OutOfRange` (naming the first offending argument) unless every query is inside."""
     if inside_mask is not True and not np.all(inside_mask):
-        raise OutOfRange(outside_message(meta, beta_r, r, cond) + "; pass out_of_range='clip' or "
-                         "'nan' (CLI: --out-of-range) to accept such queries")
+        raise OutOfRange(outside_message(meta, beta_r, r, cond) + ACCEPT)
