@@ -29,9 +29,9 @@ class TirFile:
       KEY = VALUE (e.g. [SHAPE]), with the `{header}` or `(NAME)` line that opens a block if any.
     - `repeats`: what the file writes more than once, and the lines (1-based) where: `SECTION` →
       the lines of each `[SECTION]` header, `(SECTION, KEY)` → the lines of each `KEY =` in one
-      copy of the section. `sections` and `tables` keep the first copy (as Adams and Chrono read
-      such files); whoever reads the file decides whether a repeat matters (`from_tir` refuses a
-      repeat of what it reads and warns about the rest).
+      copy of the section. `sections` and `tables` keep the first copy (Chrono's reader, too,
+      reads a section's first copy); whoever reads the file decides whether a repeat matters
+      (`from_tir` refuses a repeat of what it reads and warns about the rest).
     """
 
     path: str
