@@ -19,7 +19,7 @@ from pendjax.atlas.lookup import Lookup, OutOfRange
 from pendjax.atlas.query import Atlas
 from pendjax.cli import main
 from pendjax.conventions import CONDITION_NAMES, Outcome
-from test_lookup import RANDOM_SPEC, surfaces, write_atlas, write_synthetic
+from test_lookup import RANDOM_SPEC, SPEC, surfaces, write_atlas, write_synthetic
 
 
 @pytest.fixture(scope="module")
@@ -107,6 +107,17 @@ def test_a_refusal_names_every_sweep_and_why(synthetic):
         assert "delta = 0.2 must equal 0 in sweep 'slip'" in text
         assert "delta = 0.2 is outside [-0.04, 0.04] of sweep 'full'" in text
         assert "(slip_f, slip_r, load_shift omitted: at the nominal value)" in text
+
+
+def test_an_omitted_axis_takes_the_nominal_value_of_the_atlas_spec(tmp_path):
+    """The spec's `[nominal]` table, not the paper's point: v_x = 20 here."""
+    path = write_synthetic(tmp_path / "nominal.h5", SPEC + "[nominal]\nvx = 20.0\n")
+    for b in (0.1, np.array([0.1])):
+        answer = Lookup.open(path).classify(b, 0.2)
+        assert answer.sweep == "vx" and answer.nominal == ("vx",)
+        assert float(np.ravel(answer.condition["vx"])[0]) == 20.0
+        assert float(np.ravel(answer.margin)[0]) == pytest.approx(
+            expected_margin(0.1, 0.2, vx=20.0), abs=1e-12)
 
 
 def test_a_named_sweep_still_needs_the_axes_it_varies(synthetic):
