@@ -88,6 +88,17 @@ def test_a_clipped_answer_says_what_it_clipped(synthetic, atlas):
     assert batch.condition["vx"][:2].tolist() == [22.0, 40.0] and np.isnan(batch.condition["vx"][2])
 
 
+def test_a_query_outside_every_sweep_is_clipped_onto_the_one_that_moves_least(synthetic, atlas):
+    """v_x = 45 lies outside every sweep; "vx" would also move δ = 0.01 onto its 0, "full" moves
+    v_x alone (onto 35)."""
+    for name, classify in paths(synthetic, atlas).items():
+        answer = classify(0.1, 0.2, vx=45.0, delta=0.01, out_of_range="clip")
+        assert answer.sweep == "full" and answer.clipped == ("vx",), name
+        assert float(np.ravel(answer.condition["delta"])[0]) == 0.01, name
+        assert float(np.ravel(answer.margin)[0]) == pytest.approx(
+            expected_margin(0.1, 0.2, vx=35.0, delta=0.01), abs=1e-12), name
+
+
 def test_a_fixed_axis_replaced_by_the_sweeps_value_counts_as_clipped(synthetic):
     answer = Lookup.open(synthetic, group="vx").classify(0.1, 0.2, vx=22.0, delta=0.02,
                                                          out_of_range="clip")

@@ -723,8 +723,8 @@ def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | 
     (fewest varying axes, then file order) that holds every query (NaN queries aside) answers, so
     a query inside a sweep that varies its conditions is answered there rather than clipped onto
     another. Where none holds them all: with `out_of_range="error"` an `OutOfRange` names every
-    sweep and why it cannot answer; else the one holding the most answers and `out_of_range`
-    applies to the rest.
+    sweep and why it cannot answer; else the one holding the most answers (of those, the one
+    that moves the fewest arguments, `moved_count`) and `out_of_range` applies to the rest.
     """
     if group is not None:
         check_group(metas, group)
@@ -732,19 +732,26 @@ def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | 
     if len(metas) == 1:
         return next(iter(metas)), cond, ()
     nan = xp.logical_not(xp.isfinite(_probe(xp, beta_r, r, cond)))
-    best, best_count, tried = None, -1, []
+    tried = []
     for meta in sorted(metas.values(), key=lambda m: len(m.dims)):
         filled, nominal = fill_nominal(meta, cond)
         ok = inside(xp, meta, beta_r, r, filled) | nan
         count, size = (int(ok), 1) if isinstance(ok, bool) else (int(np.count_nonzero(ok)), ok.size)
         if count == size:
             return meta.name, filled, nominal
-        if count > best_count:
-            best, best_count = (meta.name, filled, nominal), count
-        tried.append((meta, filled, nominal))
+        tried.append((meta, filled, nominal, count))
     if out_of_range == "error":
-        raise OutOfRange(refusal([why_not(m, beta_r, r, c, n) for m, c, n in tried]))
-    return best
+        raise OutOfRange(refusal([why_not(m, beta_r, r, c, n) for m, c, n, _ in tried]))
+    meta, filled, nominal, _ = max(tried, key=lambda t: (t[3], -moved_count(t[0], beta_r, t[1])))
+    return meta.name, filled, nominal
+
+
+def moved_count(meta: SweepMeta, beta_r, cond: dict) -> int:
+    """How many arguments `out_of_range="clip"` would move onto sweep `meta` (for any query)."""
+    shape = np.broadcast_shapes(np.shape(beta_r), *(np.shape(v) for v in cond.values()
+                                                    if v is not None))
+    moved = used_condition(meta, beta_r, cond, np.zeros(shape, np.int8))[1]
+    return sum(bool(np.any(mask)) for mask in moved.values())
 
 
 def why_not(meta: SweepMeta, beta_r, r, cond: dict, nominal: tuple[str, ...]) -> str:

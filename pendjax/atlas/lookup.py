@@ -168,7 +168,7 @@ class Lookup(contents.SweepContents):
         `group`, the default one or the only one, else by `interp.choose`'s rule: the first
         sweep (fewest varying axes, then file order) that holds the query, an omitted axis it
         varies at the nominal value; where none does, an `OutOfRange` naming every sweep with
-        `out_of_range="error"`, else the first."""
+        `out_of_range="error"`, else the first of those that move the fewest arguments."""
         name = group or self.group or (next(iter(self.metas)) if len(self.metas) == 1 else None)
         if name is not None:
             return self._scalar.get(name) or self._scalar_sweep(name), values, ()
@@ -183,7 +183,8 @@ class Lookup(contents.SweepContents):
             raise OutOfRange(interp.refusal([
                 interp.why_not(s.meta, beta_r, r, dict(zip(CONDITION_NAMES, v)), n)
                 for s, v, n in tried]))
-        return tried[0]
+        return min(tried, key=lambda t: interp.moved_count(t[0].meta, beta_r,
+                                                           dict(zip(CONDITION_NAMES, t[1]))))
 
     def _scalar_sweep(self, name: str) -> scalar.ScalarSweep:
         interp.check_group(self.metas, name)
