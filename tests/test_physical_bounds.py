@@ -4,14 +4,18 @@ the parameter, the value and the range; every shipped car, tire and test vehicle
 
 import re
 
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
 import pytest
 from test_atlas_spec import BASE, SWEEP
 from test_tir import MF52, write
 
 import pendjax as pj
-from helpers import reference_a
+from helpers import model_a, reference_a
 from pendjax._validate import PHYSICAL_BOUNDS
 from pendjax.atlas.spec import SpecError, parse_spec
+from pendjax.conventions import Label
 from pendjax.tires import Fiala, HybridLuGre, Linear, MagicFormula, MF52Load, MFCombinedX
 
 CAR = dict(m=2000.0, Iz=3500.0, lf=1.3, lr=1.5)
@@ -120,3 +124,19 @@ def test_the_docstring_table_is_the_table():
         b = PHYSICAL_BOUNDS[name]
         assert (unit.strip(), float(lo), float(hi)) == (b.units, b.lo, b.hi), name
         assert (left == "[", right == "]") == b.closed, name
+
+
+def test_a_condition_whose_arithmetic_overflows_gets_no_label():
+    """Absurd parameters that no validation saw (set with `eqx.tree_at`, as traced ones are under
+    `jit`) overflow the field: `classify_states` answers UNDECIDED, not NO_STABLE_REGION. The
+    straight-line state of vehicle A (its stable equilibrium at δ = 0) keeps its label."""
+    model, cond = model_a(), pj.Condition(vx=25.0)
+    x = jnp.zeros((1, 2))
+    assert [e["kind"] for e in reference_a()["cases"][0]["equilibria"]
+            if e["point"] == [0.0, 0.0]] == ["stable"]
+    assert np.asarray(pj.classify_states(model, x, cond)).tolist() == [int(Label.STABLE)]
+    absurd = {"mu": eqx.tree_at(lambda m: (m.front.mu, m.rear.mu), model, (1e308, 1e308)),
+              "m": eqx.tree_at(lambda m: m.vehicle.m, model, 1e308)}
+    for name, bad in absurd.items():
+        labels = np.asarray(pj.classify_states(bad, jnp.array([[0.0, 0.0], [0.05, 0.1]]), cond))
+        assert labels.tolist() == [int(Label.UNDECIDED)] * 2, name

@@ -208,7 +208,8 @@ def classify_states(model, x: State, cond: Condition, *, window=None,
     equilibrium, and x is inside `window`); UNSTABLE_REGION_EXISTS (it does not, while a stable
     equilibrium exists at its condition); NO_STABLE_REGION (no stable equilibrium exists in the
     escape box); UNDECIDED (neither converged nor diverged within the extended horizon,
-    `RegionOptions.extend`); INVALID (x is NaN: no label). The states are integrated at the
+    `RegionOptions.extend`, or the field is not finite at x or along the equilibrium curve:
+    its arithmetic overflowed); INVALID (x is NaN: no label). The states are integrated at the
     certifying precision of `options.precision` (float64 under "mixed" and "float64").
 
     **Arguments:** `window` ((β_r lo, hi), (r lo, hi); default `options.grid`'s window);
@@ -235,5 +236,24 @@ def classify_states(model, x: State, cond: Condition, *, window=None,
                     jnp.where((raw >= 0) & inside, int(Label.STABLE),
                               int(Label.UNSTABLE_REGION_EXISTS)))
     out = jnp.where(has_stable, out, int(Label.NO_STABLE_REGION))
+    out = jnp.where(_overflowed(model, xs, conds, window), int(Label.UNDECIDED), out)
     out = jnp.where(jnp.any(jnp.isnan(xs), axis=-1), int(Label.INVALID), out)
     return out.astype(jnp.int8).reshape(shape)
+
+
+_OVERFLOW_SAMPLES = 33
+"""β_r samples of the equilibrium curve at which `_overflowed` evaluates the field."""
+
+
+def _overflowed(model, xs, conds, window: Window):
+    """Per state: True where the field at the state, or the equilibrium curve and the field along
+    it (`_OVERFLOW_SAMPLES` β_r over `window`), is not finite under its condition: the
+    arithmetic overflowed (parameters no validation saw, e.g. traced ones), so no label holds."""
+    beta_r = jnp.linspace(*window.beta_r, _OVERFLOW_SAMPLES, dtype=xs.dtype)
+
+    def one(x, cond):
+        curve = model.equilibrium_curve(beta_r, cond)
+        values = (model.rhs(x, cond), curve, model.rhs(curve, cond))
+        return ~jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in values]))
+
+    return jax.vmap(one)(xs, conds)
