@@ -148,7 +148,8 @@ class Label(enum.IntEnum):
     NO_STABLE_REGION = 2
     """No stable equilibrium exists at the condition."""
     UNDECIDED = int(Outcome.UNDECIDED)
-    """No verdict: the integration did not decide, or the stored data a lookup relies on did not."""
+    """No verdict: the integration did not decide, the stored data a lookup relies on did not, or
+    (`classify_states`) the field overflowed at the condition."""
     INVALID = -5
     """No answer for this input: NaN, or (lookup with `out_of_range="nan"`) outside the atlas."""
 
