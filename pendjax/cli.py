@@ -15,6 +15,7 @@ import argparse
 import math
 import pathlib
 import sys
+import warnings
 
 from . import conventions as cv
 
@@ -535,9 +536,22 @@ def _compiles(args) -> bool:
     return args.func is run_build or (args.func is run_explore and args.live)
 
 
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """Show a warning as one line `pendjax: warning: ...` on stderr (Python's own format takes
+    two lines and names pendjax's source file)."""
+    print(f"pendjax: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
     """Run the `pendjax` command; returns the exit status."""
     args = make_parser().parse_args(argv)
+    with warnings.catch_warnings():  # restores Python's own display on return
+        warnings.showwarning = _warning_line
+        return _run(args)
+
+
+def _run(args) -> int:
+    """Run the parsed command `args`: errors a user can cause become one line, never a traceback."""
     from .atlas.errors import AtlasError, SpecError
     from .budget import BudgetError
     from .cache import enable_compilation_cache
