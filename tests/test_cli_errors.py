@@ -251,3 +251,22 @@ def test_no_warning_below_one_percent_undecided(tmp_path):
         assert bool(lines) == warned, lines
         if warned:
             assert f"({undecided} of {points})" in lines[0]
+
+
+def test_a_warning_is_one_line_naming_no_source_file(tmp_path, capsys):
+    """A warning raised while a command runs (here: a .tir file that writes a section it does not
+    read twice) shows as one line `pendjax: warning: ...`, not Python's two lines with pendjax's
+    source file; Python's own display is back after the command."""
+    import warnings
+
+    shutil.copyfile(ROOT / "tests" / "data" / "tir" / "chrono_335_65R22_5_G275MSA_60psi.tir",
+                    tmp_path / "front.tir")
+    (tmp_path / "car.toml").write_text(
+        '[vehicle]\nm = 2000.0\nIz = 3500.0\nlf = 1.3\nlr = 1.5\n\n[tires.front]\ntir = "front.tir"\n\n'
+        "[sweep.shift]\nload_shift = [0.0, 0.95]\n")               # refused after the tires are read
+    shown = warnings.showwarning
+    assert main(["atlas", "build", str(tmp_path / "car.toml")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("pendjax: warning: front.tir: [DEFLECTION_LOAD_CURVE] is written twice")
+    assert err[1].startswith("pendjax: error: sweep.shift.load_shift")
+    assert len(err) == 2 and warnings.showwarning is shown
