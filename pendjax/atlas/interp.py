@@ -125,8 +125,11 @@ class _Answered:
     was chosen by coverage). None / () / {} for an answer rebuilt by JAX (under `jit`, where the
     caller named the sweep) or by `_replace`."""
 
-    sweep = None
     _where = None  # (meta, beta_r, the condition arguments as evaluated, the nominal ones)
+
+    @property
+    def sweep(self) -> str | None:
+        return None if self._where is None else self._where[0].name
 
     @property
     def condition(self) -> dict | None:
@@ -175,13 +178,12 @@ class _Answered:
         return text
 
 
-def answered(answer, meta: SweepMeta, beta_r, cond: dict, nominal: tuple = ()):
-    """`answer` (a `Classification` or `Assessment`) with where it was computed: sweep `meta`,
-    the query's `beta_r` and condition arguments `cond` as evaluated (None: omitted; a tuple in
-    `CONDITION_NAMES` order for a scalar query), `nominal`
-    the axes of `cond` filled with the nominal value. Cheap: `condition` and `clipped` are worked
-    out when read."""
-    answer.sweep, answer._where = meta.name, (meta, beta_r, cond, nominal)
+def answered(answer, where: tuple):
+    """`answer` (a `Classification` or `Assessment`) with where it was computed: `where` =
+    (sweep `meta`, the query's `beta_r`, its condition arguments as evaluated: a dict, None where
+    omitted, or a tuple in `CONDITION_NAMES` order for a scalar query; the axes of them taken at
+    the nominal value). Cheap (one attribute): `condition` and `moved` are worked out when read."""
+    answer._where = where
     return answer
 
 

@@ -119,7 +119,7 @@ class Lookup(contents.SweepContents):
         """
         label, margin, _, where = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift),
                                                group, out_of_range)
-        return interp.answered(Classification(label, margin), *where)
+        return interp.answered(Classification(label, margin), where)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None, load_shift=None,
                group: str | None = None, out_of_range: str = "error") -> Assessment:
@@ -130,7 +130,7 @@ class Lookup(contents.SweepContents):
         """
         *answer, where = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group,
                                       out_of_range)
-        return interp.answered(Assessment(*answer), *where)
+        return interp.answered(Assessment(*answer), where)
 
     def _answer(self, beta_r, r, values: tuple, group, out_of_range: str) -> tuple:
         """(label, margin, undecided, where: the arguments of `interp.answered`) of queries with

@@ -264,4 +264,4 @@ class Atlas(contents.SweepContents):
 
 def _answered(answer, where):
     """`answer` with where it was computed (`interp.answered`), unless traced (`where` None)."""
-    return answer if where is None else interp.answered(answer, *where)
+    return answer if where is None else interp.answered(answer, where)
