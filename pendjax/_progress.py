@@ -9,7 +9,9 @@ methods when `enabled` is False, so a loop calls `bar.update(n)` either way:
             bar.update(1)
 
 Library functions take `progress: bool = False` (quiet by default: a library call in a notebook
-or a test prints nothing); the command line and the scripts pass True. numpy-free, JAX-free.
+or a test prints nothing); the command line and the scripts pass True. Before work whose first
+step compiles, `compile_note()` is the line to print (it says whether the compilation cache is
+cold). numpy-free, JAX-free.
 """
 
 from __future__ import annotations
@@ -50,3 +52,17 @@ def progress_bar(total: int | None, enabled: bool = False, desc: str = "", unit:
 
     return tqdm(total=total, desc=desc or None, unit=unit, file=sys.stderr, dynamic_ncols=True,
                 smoothing=0.1, leave=True)
+
+
+def compile_note() -> str:
+    """A line for the silent minutes before the first result: the programs compile, or load from
+    the persistent compilation cache (`pendjax.cache.cache_dir()`) when it holds any program (a
+    cache that holds none, or no cache, is cold)."""
+    from .cache import cache_dir
+
+    path = cache_dir()
+    if path is None:
+        return "compiling (the compilation cache is off: this takes a minute or more every run)"
+    if not any(path.glob("*-cache")):
+        return "compiling (a first run with a cold cache takes a minute or more)"
+    return "compiling, or loading from the compilation cache"

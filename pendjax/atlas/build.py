@@ -42,10 +42,10 @@ class Task:
 
 @dataclasses.dataclass(frozen=True)
 class BuildReport:
-    """What a build did: the file, the conditions computed (region and δ_c jobs together), the
-    wall seconds, and over the region jobs' grid points: how many (`points`), how many the
-    refinement integrated (`integrated`), and the UNDECIDED ones by `UndecidedReason`
-    (`undecided`, name → count)."""
+    """What a build did: the file, the conditions computed (region and δ_c jobs together, of them
+    `delta_c` the δ_c job's (v_x, s_f, s_r, ΔF) points), the wall seconds, and over the region
+    jobs' grid points: how many (`points`), how many the refinement integrated (`integrated`),
+    and the UNDECIDED ones by `UndecidedReason` (`undecided`, name → count)."""
 
     path: pathlib.Path
     conditions: int
@@ -53,6 +53,7 @@ class BuildReport:
     points: int = 0
     integrated: int = 0
     undecided: dict = dataclasses.field(default_factory=dict)
+    delta_c: int = 0
 
     @property
     def rate(self) -> float:
@@ -228,22 +229,65 @@ def worker_run(bundle: str, task: Task) -> dict[str, np.ndarray]:
     return run_task(bundle, task)
 
 
-def _quiet_worker() -> None:
-    """A side process leaves Ctrl-C to its parent, which stops it (no second traceback)."""
+PARENT_POLL_S = 0.2
+"""How often a side process looks whether its parent still lives, seconds (where no parent-death
+signal is available, or it was set after the parent died)."""
+
+
+def _side_process_init(parent: int) -> None:
+    """Set up a side process of the process `parent` (its pid): Ctrl-C is left to the parent,
+    which stops it (no second traceback), and it dies with its parent however the parent ends
+    (SIGKILL included), so it never holds the build's stdout/stderr or memory as an orphan.
+
+    On Linux the kernel sends it SIGKILL when the thread that started it ends (`PR_SET_PDEATHSIG`;
+    `LocalExecutor.imap`'s caller, for the whole build); everywhere, a daemon thread ends it once
+    its parent pid changes (it was reparented: the parent is gone), which also covers a parent
+    that died before the signal was set."""
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
+    threading.Thread(target=_watch_parent, args=(parent,), name="pendjax-watch-parent",
+                     daemon=True).start()
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGKILL this process when its parent thread ends (a no-op elsewhere)."""
+    import ctypes
+    import signal
+
+    if not sys.platform.startswith("linux"):
+        return
+    pr_set_pdeathsig = 1  # <linux/prctl.h>
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):  # no prctl: the watching thread still ends it
+        pass
+
+
+def _watch_parent(parent: int) -> None:
+    """End this process as soon as its parent is no longer `parent` (polled every
+    `PARENT_POLL_S`)."""
+    import os
+
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def side_process_wanted() -> bool:
     """Whether `pendjax atlas build` runs the δ_c job in a side process
-    (`LocalExecutor(side_process=True)`): yes unless `PENDJAX_SIDE_PROCESS` is `off` (or `0`,
-    `none`, empty)."""
-    import os
+    (`LocalExecutor(side_process=True)`): yes unless `PENDJAX_SIDE_PROCESS` is off (`off`,
+    `false`, `no`, `0`, `none`, empty; `on`, `true`, `yes`, `1` keep it). Raises `AtlasError`
+    for any other value, naming it."""
+    from .._env import flag
 
-    from ..cache import OFF
-
-    return os.environ.get("PENDJAX_SIDE_PROCESS", "on").strip().lower() not in OFF
+    try:
+        return flag("PENDJAX_SIDE_PROCESS", default=True)
+    except ValueError as err:
+        raise store.AtlasError(str(err)) from None
 
 
 class LocalExecutor:
@@ -258,7 +302,8 @@ class LocalExecutor:
     - `side_process`: the δ_c chunks run in one spawned worker process (`worker_run`, as on a
       Dask worker: one CPU device, the same bits), all queued at the start, so the two jobs
       compile and compute side by side in separate processes from the first chunk. The caller
-      stays the single writer. A caller that stops early stops the process.
+      stays the single writer. A caller that stops early stops the process, and it dies with
+      this process however that ends (`_side_process_init`).
     """
 
     def __init__(self, threads: int = 1, side_process: bool = False):
@@ -267,6 +312,7 @@ class LocalExecutor:
 
     def imap(self, bundle: str, tasks: Iterable[Task]) -> Iterator[tuple[Task, dict]]:
         import multiprocessing
+        import os
         from concurrent.futures import ProcessPoolExecutor
         from concurrent.futures.process import BrokenProcessPool
 
@@ -277,7 +323,8 @@ class LocalExecutor:
             return
         here = [t for t in tasks if t.job != "critical"]
         # not multiprocessing.Pool: it waits forever for the task of a worker that died
-        pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), _quiet_worker)
+        pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), _side_process_init,
+                                   (os.getpid(),))
         waiting = collections.deque()
         try:
             waiting.extend((t, pool.submit(worker_run, bundle, t)) for t in aside)
@@ -388,7 +435,8 @@ def build_atlas(spec, out, *, resume: bool = False, overwrite: bool = False, exe
     - `overwrite`: start afresh, discarding `<out>.part`; an existing `<out>` is replaced when
       the new file is complete (until then it stays as it was).
     - `executor`: where chunks run (`LocalExecutor()` by default; see `cluster.DaskExecutor`).
-    - `progress`: show a tqdm bar on stderr (chunks done, rate, ETA).
+    - `progress`: say on stderr that the programs compile (once, before the first chunk), then
+      show a tqdm bar (chunks written of those to compute, rate, ETA).
 
     Before anything is created, truncated or deleted the build takes the output's
     `store.OutputLock` (a second build of `out` is refused while this one runs) and
@@ -442,16 +490,17 @@ def _resumed_writer(spec: AtlasSpec, out, part: pathlib.Path, resume: bool):
 
 
 def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
-    from tqdm import tqdm
-
+    from .._progress import compile_note, progress_bar
     from ..region import REASON_ORDER
 
     total = sum(t.size for t in tasks)
+    delta_c = sum(t.size for t in tasks if t.job == "critical")
     points = integrated = 0
     reasons = np.zeros(len(REASON_ORDER), np.int64)
     start = time.perf_counter()
-    bar = tqdm(total=total, unit="cond", desc=f"atlas {out.name}", file=sys.stderr,
-               disable=not progress, smoothing=0.1, dynamic_ncols=True)
+    if progress and tasks:  # the first chunks compile: minutes without a word otherwise
+        print(f"pendjax: {compile_note()}", file=sys.stderr, flush=True)
+    bar = progress_bar(len(tasks), progress, f"atlas {out.name}", unit="chunk")
     bundle = spec.bundle()
     try:
         held = []  # results that arrive before the file exists (it needs a region result's slots)
@@ -474,7 +523,7 @@ def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
                     done, result = held.pop(0)
                     writer.write(done.sweep, done.job, done.index[: done.size], result)
                     bar.set_postfix_str(f"{done.sweep}/{done.job}", refresh=False)
-                    bar.update(done.size)
+                    bar.update(1)
         if writer is None:  # nothing was pending and no file exists: an empty spec cannot happen
             raise store.AtlasError(f"{part}: no chunk was computed")
         path = writer.finish(out)
@@ -482,4 +531,4 @@ def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
         if writer is not None:
             writer.close()
     return BuildReport(path, total, time.perf_counter() - start, points, integrated,
-                       dict(zip(REASON_ORDER, reasons.tolist())))
+                       dict(zip(REASON_ORDER, reasons.tolist())), delta_c)

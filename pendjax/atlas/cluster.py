@@ -52,13 +52,21 @@ class DaskExecutor:
 @contextlib.contextmanager
 def dask_executor(address: str | None = None, workers: int | None = None):
     """A `DaskExecutor` on the scheduler at `address`, or on a new local cluster of `workers`
-    single-threaded worker processes; the client (and a local cluster) close on exit."""
+    single-threaded worker processes; the client (and a local cluster) close on exit.
+
+    A local cluster opens no dashboard: its scheduler serves no page (Dask's scheduler always
+    listens for HTTP, by default on 127.0.0.1:8787 even with `dashboard_address=None`; here on a
+    free port of 127.0.0.1, with no routes)."""
+    import dask
     from distributed import Client, LocalCluster
 
     if address is not None:
         with Client(address) as client:
             yield DaskExecutor(client)
         return
-    with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    with dask.config.set({"distributed.scheduler.http.routes": []}):  # read as the scheduler starts
+        cluster = LocalCluster(n_workers=workers, processes=True, threads_per_worker=1,
+                               dashboard_address=None,
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+    with cluster, Client(cluster) as client:
         yield DaskExecutor(client)
