@@ -83,12 +83,13 @@ def add_build(sub) -> None:
     p = sub.add_parser("build", help="compute an atlas from a TOML sweep spec",
                        description="Compute the stability atlas of SPEC into an HDF5 file. The file "
                        "is written as OUT.part and renamed to OUT when complete; an interrupted "
-                       "build continues with --resume. While it runs the build holds the lock "
+                       "build (by Ctrl-C, SIGTERM or SIGKILL: its side process and workers end "
+                       "with it) continues with --resume. While it runs the build holds the lock "
                        "OUT.lock, so a second build of OUT is refused. A spec whose estimated memory "
                        "or work exceeds the limits is refused before any work (raise them with "
                        "PENDJAX_MAX_MEMORY, PENDJAX_MAX_JOBS). Without --dask or --workers, the δ_c "
-                       "job runs in a side process beside the region job (PENDJAX_SIDE_PROCESS=off: "
-                       "in this process).")
+                       "job runs in a side process beside the region job (PENDJAX_SIDE_PROCESS=off "
+                       "or false, no, 0: in this process).")
     p.add_argument("spec", type=pathlib.Path, help="sweep specification (TOML, e.g. atlas/paper.toml)")
     p.add_argument("-o", "--output", type=pathlib.Path, default=None,
                    help="output file (default: SPEC with the suffix .h5)")
@@ -100,12 +101,15 @@ def add_build(sub) -> None:
     dist.add_argument("--dask", metavar="ADDRESS", help="run chunks on the Dask scheduler at ADDRESS")
     dist.add_argument("--workers", type=_count(1), metavar="N",
                       help="run chunks on a local Dask cluster of N worker processes")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress: neither the line saying that the programs compile nor the bar")
     p.set_defaults(func=run_build)
 
 
 def run_build(args) -> int:
     import contextlib
+    import signal
+    import threading
 
     import jax
 
@@ -119,6 +123,8 @@ def run_build(args) -> int:
         jax.config.update("jax_enable_x64", True)
     out = check_build(spec, args.output or args.spec.with_suffix(".h5"))
     with contextlib.ExitStack() as stack:
+        if threading.current_thread() is threading.main_thread():  # where Python runs handlers
+            stack.callback(signal.signal, signal.SIGTERM, signal.signal(signal.SIGTERM, _interrupt))
         executor = LocalExecutor(side_process=side_process_wanted())
         if args.dask or args.workers:
             from .atlas.cluster import dask_executor
@@ -136,11 +142,19 @@ def run_build(args) -> int:
     if report.conditions == 0:
         print(f"{out}: already complete, nothing to do")
     else:
-        print(f"{report.path}: {report.conditions} conditions in {report.seconds:.1f} s "
-              f"({report.rate:.2f} conditions/s), {report.path.stat().st_size / 1e6:.2f} MB")
+        computed = f"{report.conditions - report.delta_c} conditions" + (
+            f" and {report.delta_c} δ_c points" if report.delta_c else "")
+        print(f"{report.path}: {computed} in {report.seconds:.1f} s, "
+              f"{report.path.stat().st_size / 1e6:.2f} MB")
     for line in undecided_warnings(report.path):
         print(line, file=sys.stderr)
     return 0
+
+
+def _interrupt(signum, frame):
+    """A SIGTERM handler: stop as Ctrl-C does (`KeyboardInterrupt`: the side process stops, the
+    chunks written are kept, one line)."""
+    raise KeyboardInterrupt
 
 
 def undecided_warnings(path) -> list[str]:

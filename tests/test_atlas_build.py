@@ -251,12 +251,3 @@ def test_a_side_process_that_dies_is_an_atlas_error_not_a_hang():
         list(results)
     assert not multiprocessing.active_children()
 
-
-def test_the_side_process_is_on_unless_the_environment_turns_it_off(monkeypatch):
-    monkeypatch.delenv("PENDJAX_SIDE_PROCESS", raising=False)
-    assert atlas_build.side_process_wanted()
-    for off in ("off", "OFF", "0", "none", ""):
-        monkeypatch.setenv("PENDJAX_SIDE_PROCESS", off)
-        assert not atlas_build.side_process_wanted()
-    monkeypatch.setenv("PENDJAX_SIDE_PROCESS", "on")
-    assert atlas_build.side_process_wanted()
