@@ -63,12 +63,14 @@ def _finite(text: str) -> float:
     return value
 
 
-def _output(path: pathlib.Path, flag: str, *inputs: pathlib.Path) -> pathlib.Path:
-    """`path` if a file can be written there: not a folder, in a folder that exists, not one
-    of the command's `inputs`; else `CliError` naming `flag`."""
+def _output(path: pathlib.Path, flag: str, *inputs: pathlib.Path,
+            makes_folder: bool = False) -> pathlib.Path:
+    """`path` if a file can be written there: not a folder, in a folder that exists (unless the
+    command `makes_folder`), not one of the command's `inputs` by any name (a symbolic or hard
+    link to one counts: `os.path.samefile`); else `CliError` naming `flag`."""
     if path.is_dir():
         raise CliError(f"{flag} {path}: is a folder; give a file name")
-    if not path.parent.is_dir():
+    if not makes_folder and not path.parent.is_dir():
         raise CliError(f"{flag} {path}: the folder {path.parent} does not exist; create it first")
     for source in inputs:
         if source is not None and path.exists() and source.exists() and path.samefile(source):
@@ -114,7 +116,8 @@ def run_build(args) -> int:
     import jax
 
     from .atlas import build_atlas, load_spec
-    from .atlas.build import LocalExecutor, check_build, side_process_wanted
+    from .atlas.build import LocalExecutor, check_build, part_path, side_process_wanted
+    from .atlas.store import LOCK_SUFFIX
     from .cache import use_host_cores
 
     use_host_cores()  # one JAX CPU device per core: the work queue is sharded over them
@@ -122,6 +125,9 @@ def run_build(args) -> int:
     if spec.numerics.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     out = check_build(spec, args.output or args.spec.with_suffix(".h5"))
+    tires = [pathlib.Path(spec.source).parent / name for name in spec.tire_files]
+    for path in (out, part_path(out), out.with_name(out.name + LOCK_SUFFIX)):
+        _output(path, "-o", args.spec, *tires)  # the atlas, its .part and its lock spare the inputs
     with contextlib.ExitStack() as stack:
         if threading.current_thread() is threading.main_thread():  # where Python runs handlers
             stack.callback(signal.signal, signal.SIGTERM, signal.signal(signal.SIGTERM, _interrupt))
@@ -461,10 +467,23 @@ def add_explore(sub) -> None:
     p.add_argument("--host", default="127.0.0.1",
                    help="live: address to bind (default 127.0.0.1, this machine only; another "
                    "address makes the app reachable from the network)")
-    p.add_argument("--port", type=int, default=5006, help="live: port (default 5006; 0: any free port)")
+    p.add_argument("--port", type=_port, default=5006,
+                   help="live: port, 0 to 65535 (default 5006; 0: any free port)")
     p.add_argument("--grid", type=_count(2), default=None, metavar="N",
                    help="live: grid points per axis of each computed region (default 48)")
     p.set_defaults(func=run_explore)
+
+
+def _port(text: str) -> int:
+    """An argparse type: a TCP port number, 0 to 65535."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be a port from 0 to 65535 (0: any free port), "
+                                         f"got {value}")
+    return value
 
 
 def run_explore(args) -> int:
@@ -474,8 +493,9 @@ def run_explore(args) -> int:
             return EXIT_USAGE
         from .atlas.explore import write_explorer
 
-        path = write_explorer(args.source, args.output or args.source.with_suffix(".html"),
-                              sweep=args.sweep)
+        out = _output(args.output or args.source.with_suffix(".html"), "-o", args.source,
+                      makes_folder=True)
+        path = write_explorer(args.source, out, sweep=args.sweep)
         print(f"{path}: {path.stat().st_size / 1e6:.2f} MB, open {path.resolve().as_uri()}")
         return 0
     if args.output is not None:
