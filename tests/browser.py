@@ -3,13 +3,19 @@ driven by selenium with the chromedriver on PATH; never a downloaded driver).
 
 `browser()` starts one; `deep(driver, css)` finds elements through Bokeh's shadow roots; `errors`
 reads the console's errors; `digest(codes)` is the page's map digest, written independently of
-the page (FNV-1a, 32 bit, over the display codes in [i, j] order).
+the page (FNV-1a, 32 bit, over the display codes in [i, j] order); `start_live(source)` runs
+`pendjax atlas explore --live` for a test.
 """
 
 from __future__ import annotations
 
+import os
 import pathlib
+import re
+import selectors
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 
@@ -44,6 +50,19 @@ def browser(width: int = 1400, height: int = 1000):
         options.add_argument(flag)
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=options)
+
+
+def driver():
+    """A test fixture's body: one headless Chromium for the tests of a module, quit after them;
+    skips them, saying why, where the browser is missing (`missing`)."""
+    import pytest
+
+    why = missing()
+    if why:
+        pytest.skip(why)
+    d = browser()
+    yield d
+    d.quit()
 
 
 DEEP_QUERY = """
@@ -107,3 +126,24 @@ def screenshot(driver, path) -> pathlib.Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     driver.save_screenshot(str(path))
     return path
+
+
+def start_live(source, timeout: float = 420.0):
+    """`pendjax atlas explore --live SOURCE` in a subprocess on a free port, once it printed its
+    URL: (process, URL, the lines it printed up to the URL's, stdout and stderr together)."""
+    proc = subprocess.Popen([sys.executable, "-m", "pendjax.cli", "atlas", "explore", "--live",
+                             str(source), "--port", "0"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True,
+                            cwd=pathlib.Path(__file__).resolve().parents[1], env=os.environ.copy())
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    end, lines = time.monotonic() + timeout, []
+    while time.monotonic() < end and proc.poll() is None:
+        if sel.select(timeout=1.0):
+            line = proc.stdout.readline()
+            lines.append(line)
+            m = re.search(r"at (http://127\.0\.0\.1:\d+/)", line)
+            if m:
+                return proc, m.group(1), lines
+    proc.kill()
+    raise AssertionError("the live server did not start:\n" + "".join(lines))

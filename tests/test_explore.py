@@ -12,7 +12,6 @@ import math
 import os
 import pathlib
 import re
-import selectors
 import socket
 import subprocess
 import sys
@@ -49,13 +48,7 @@ def page(atlas):
     return explore.write_explorer(atlas, atlas.with_suffix(".html"))
 
 
-@pytest.fixture(scope="module")
-def driver():
-    if NO_BROWSER:
-        pytest.skip(NO_BROWSER)
-    d = browser.browser()
-    yield d
-    d.quit()
+driver = pytest.fixture(scope="module")(browser.driver)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -246,25 +239,6 @@ def test_downsampled_page_shows_every_kth_point_and_says_so(driver, atlas, tmp_p
 # -- the live app in Chromium -----------------------------------------------------------------------------
 
 
-def start_live(atlas, timeout: float = 420.0):
-    """`pendjax atlas explore --live` in a subprocess on a free port; (process, URL)."""
-    proc = subprocess.Popen([sys.executable, "-m", "pendjax.cli", "atlas", "explore", "--live",
-                             str(atlas), "--port", "0"], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=os.environ.copy())
-    sel = selectors.DefaultSelector()
-    sel.register(proc.stdout, selectors.EVENT_READ)
-    end, lines = time.monotonic() + timeout, []
-    while time.monotonic() < end and proc.poll() is None:
-        if sel.select(timeout=1.0):
-            line = proc.stdout.readline()
-            lines.append(line)
-            m = re.search(r"at (http://127\.0\.0\.1:\d+/)", line)
-            if m:
-                return proc, m.group(1)
-    proc.kill()
-    raise AssertionError("the live server did not start:\n" + "".join(lines))
-
-
 @needs_browser
 def test_live_app_answers_a_slider_move_with_the_engine_labels(driver, atlas):
     import jax.numpy as jnp
@@ -275,7 +249,7 @@ def test_live_app_answers_a_slider_move_with_the_engine_labels(driver, atlas):
     from pendjax.atlas.spec import parse_spec
     from pendjax.atlas.store import open_atlas
 
-    proc, url = start_live(atlas)
+    proc, url, _ = browser.start_live(atlas)
     try:
         load(driver, url)
         assert browser.errors(driver) == []

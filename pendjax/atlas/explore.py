@@ -30,6 +30,12 @@ UNSTABLE_REGION_EXISTS, 2 NO_STABLE_REGION, 3 UNDECIDED — one byte per shown p
 i.e. in the order [i, j]), `state()` (the node shown: sweep, flat node index, axis indices and
 condition) and `readout()` (the text of the hover/click readout).
 
+**Text from files.** Names, descriptions, titles and file names come from the atlas and its spec,
+which anyone may have written: every such text is HTML-escaped where the page shows it as HTML
+(`Div` texts) and turned into a plain token where it names a CSS class (`css_name`); the rest
+reaches the page as data in Bokeh's document JSON (escaped by Bokeh) or as text (titles, select
+options), never as code.
+
 The live mode (a Bokeh server computing regions between the nodes) is
 `pendjax.atlas.explore_live`; it reuses the figures and the JavaScript of this module.
 """
@@ -37,15 +43,18 @@ The live mode (a Bokeh server computing regions between the nodes) is
 from __future__ import annotations
 
 import dataclasses
+import html
 import json
 import math
 import pathlib
+import re
 import tomllib
 
 import numpy as np
 
 from .. import conventions as cv
 from ..conventions import LABEL_COLOURS, LABEL_LEGENDS, EquilibriumKind, Label, Outcome
+from .errors import AtlasError
 from .lookup import Lookup
 from .store import SweepData, open_atlas
 
@@ -108,6 +117,13 @@ def quantity(name: str, value: float) -> str:
     unit = "" if axis.units == "1" else f" {axis.units}"
     deg = f" ({math.degrees(value):.3g}°)" if axis.units == "rad" else ""
     return f"{axis.symbol} = {value:.4g}{unit}{deg}"
+
+
+def css_name(name: str) -> str:
+    """`name` (a sweep's, from the file) as a CSS class token: kept where it is letters, digits,
+    '_' and '-' (a spec's sweep names are), else "x-" and the hex of its UTF-8 bytes, so no
+    text from a file can break or reach out of the page's class attributes."""
+    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else "x-" + name.encode().hex()
 
 
 def float_list(a) -> list:
@@ -481,8 +497,9 @@ def sweep_panel(nodes: SweepNodes, total_grid: tuple[int, int]):
 
     start = nodes.start()
     first = nodes.columns(start)
+    css = css_name(nodes.name)
     view = map_figure(nodes.beta_r, nodes.r, first, f"sweep {nodes.name}: stored labels at the node",
-                      envelope_beta=nodes.beta_r_full, k=nodes.k, css=f"pendjax-map-{nodes.name}")
+                      envelope_beta=nodes.beta_r_full, k=nodes.k, css=f"pendjax-map-{css}")
     store = ColumnDataSource({key: [] for key in first if key not in ("x", "y", "dw", "dh")})
     rows = [nodes.columns(n) for n in range(nodes.size)]
     store.data = {key: [r[key][0] if key in ("image", "cond", "c_label", "c_margin") else r[key]
@@ -493,12 +510,13 @@ def sweep_panel(nodes: SweepNodes, total_grid: tuple[int, int]):
             f"<b>downsampled</b>: every {nodes.k}-th grid point along β_r and r shown ({shown} of "
             f"{nb} × {nr}; a page shows at most {MAX_NODE_CELLS} points per condition and "
             f"{MAX_TOTAL_CELLS} in all)")
-    header = Div(text=f"<b>{nodes.name}</b>: {nodes.description or 'sweep'} — {nodes.size} "
-                 f"condition(s); map: {note}", width=900, css_classes=[f"pendjax-note-{nodes.name}"])
+    header = Div(text=f"<b>{html.escape(nodes.name)}</b>: {html.escape(nodes.description or 'sweep')}"
+                 f" — {nodes.size} condition(s); map: {note}", width=900,
+                 css_classes=[f"pendjax-note-{css}"])
     index = nodes.index(start)
-    sliders = [_slider(s, index[s.name], f"pendjax-slider-{nodes.name}-{s.name}")
+    sliders = [_slider(s, index[s.name], f"pendjax-slider-{css}-{s.name}")
                for s in nodes.sliders]
-    summary = Div(text=first["readout"], width=420, css_classes=[f"pendjax-summary-{nodes.name}"])
+    summary = Div(text=first["readout"], width=420, css_classes=[f"pendjax-summary-{css}"])
     alongs = [along_figure(s, first, index[s.name]) for s in nodes.sliders]
     for q, (_, a) in enumerate(alongs):
         a["q"] = q
@@ -535,11 +553,12 @@ def explorer_document(atlas_path, *, sweep: str | None = None,
     path = pathlib.Path(atlas_path)
     lookup = Lookup.open(path)
     with open_atlas(path) as atlas:
-        first = atlas[sweep or atlas.sweeps[0]].name
+        shown_first = atlas.sweeps.index(atlas[sweep or atlas.sweeps[0]].name)
         groups = [atlas[name] for name in atlas.sweeps]
         nb, nr = groups[0].axis("beta_r").size, groups[0].axis("r").size
         k = display_stride(nb, nr, sum(g.size for g in groups), max_node_cells, max_total_cells)
         nodes = [SweepNodes(g, lookup, k) for g in groups]
+        first = nodes[shown_first].name
         title = _title(atlas.spec_text) or path.name
     panels, views = {}, {}
     for n in nodes:
@@ -550,12 +569,13 @@ def explorer_document(atlas_path, *, sweep: str | None = None,
                     css_classes=["pendjax-sweep"], width=420)
     select.js_on_change("value", js("for (const [name, p] of Object.entries(panels)) "
                                     "p.visible = name === cb_obj.value", panels=panels))
-    intro = Div(text=f"<h2>pendjax atlas explorer</h2><p><code>{path.name}</code>: {title}. Move a "
+    intro = Div(text=f"<h2>pendjax atlas explorer</h2><p><code>{html.escape(path.name)}</code>: "
+                f"{html.escape(title)}. Move a "
                 "slider to step through the stored conditions; hover over or click the map for the "
                 "label and signed margin (rad/s, &gt; 0 inside the stable region) of a grid point, "
                 "as <code>pendjax atlas query</code> gives them. Colours: green stable ○, red "
                 "unstable with a stable region ★, blue no stable region △, grey undecided; "
-                "dashed: r_lo / r_hi.</p>", width=900)
+                "dashed: r_lo / r_hi.</p>", width=900, css_classes=["pendjax-intro"])
     doc = Document()
     doc.add_root(column(intro, select, *panels.values()))
     doc.js_on_event("document_ready", js("pjx_api(views, () => select.value)", views=views,
@@ -569,13 +589,16 @@ def write_explorer(atlas_path, out_path, *, sweep: str | None = None, **budgets)
     all data inlined: it opens offline from disk). Returns `out_path` as a `Path`.
 
     `budgets`: `max_node_cells`, `max_total_cells` (see `explorer_document`). Raises `AtlasError`
-    as `explorer_document` does.
+    as `explorer_document` does, and where `out_path` is the atlas file itself (by any name: a
+    link to it counts), which the page would replace.
     """
     from bokeh.embed import file_html
     from bokeh.resources import INLINE
 
-    doc = explorer_document(atlas_path, sweep=sweep, **budgets)
     out = pathlib.Path(out_path)
+    if out.exists() and pathlib.Path(atlas_path).exists() and out.samefile(atlas_path):
+        raise AtlasError(f"{out}: is the atlas {atlas_path}; write the page to another file")
+    doc = explorer_document(atlas_path, sweep=sweep, **budgets)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(file_html(doc, resources=INLINE, title=doc.title), encoding="utf-8")
     return out

@@ -7,9 +7,16 @@ over the sweep's range; each move computes `pendjax.stable_region` at that condi
 grid (`LIVE_GRID`² points over the spec's window, with the spec's numerics) and shows it with the
 figures of `pendjax.atlas.explore`, beside the nearest stored node when an atlas is given.
 
-The conditions are traced, so the region program is compiled once (at start, before the URL is
-printed) and every move reuses it. The computations run one at a time on a worker thread; a
-move made while one runs is computed next (the latest only), so the page never queues stale work.
+The conditions are traced, so the region program is compiled once (at start, after a line on
+stderr saying so and before the URL is printed) and every move reuses it; the first map, the same
+for every page, is computed then too, so a page request builds widgets only and never waits for a
+region. The computations run one at a time on a worker thread; a move made while one runs is
+computed next (the latest only), so the page never queues stale work.
+
+An atlas's stored spec names its .tir files relative to the atlas: they are read again, and
+refused unless their SHA-256 is the one the atlas recorded (its `tire_files` attribute), so the
+live map never shows another car than the stored nodes.
+
 The page's `window.pendjaxExplorer.state()` gives the live map's condition and `seq`, the number
 of regions computed in the session, and its `digest()` the live map's (see `explore`).
 """
@@ -18,6 +25,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import functools
+import html
 import json
 import pathlib
 import socket
@@ -59,9 +67,43 @@ class LiveSource:
             lookup = Lookup.open(self.path)
             with open_atlas(self.path) as atlas:
                 self.spec: AtlasSpec = parse_spec(atlas.spec_text, str(self.path))
+                check_tire_files(self.spec, atlas.attrs.get("tire_files"), self.path)
                 self.nodes = {name: SweepNodes(atlas[name], lookup) for name in atlas.sweeps}
         else:
             self.spec = load_spec(self.path)
+
+
+def check_tire_files(spec: AtlasSpec, recorded, path) -> None:
+    """Refuse the stored `spec` of the atlas at `path` where a .tir file it names (read again,
+    relative to the atlas) is not the one the atlas was built from: `recorded` is the atlas's
+    `tire_files` attribute (JSON: name → SHA-256 of the file's bytes at build time; None if
+    absent). Raises `AtlasError` naming the file and both hashes."""
+    if not spec.tire_files:
+        return
+    try:
+        hashes = json.loads(recorded) if recorded is not None else {}
+    except (TypeError, ValueError):
+        hashes = None
+    if not isinstance(hashes, dict):
+        raise AtlasError(f"{path}: its tire_files attribute is not a JSON table of SHA-256 hashes, "
+                         "so its .tir files cannot be checked; rebuild the atlas")
+    folder = pathlib.Path(path).parent
+    for name, file in spec.tire_files.items():
+        was = hashes.get(name)
+        if was != file.sha256:
+            built = f"the atlas recorded {str(was)[:12]}…" if was else "the atlas records no hash"
+            raise AtlasError(f"{path}: the tire file {name!r} (read from {folder / name}) is not the "
+                             f"one the atlas was built from (SHA-256 {file.sha256[:12]}…, {built}): "
+                             "the live map would show another car than the stored nodes; restore "
+                             "the file, or rebuild the atlas from its spec")
+
+
+def initial_condition(sweep) -> dict[str, float]:
+    """The condition first shown for a spec's `Sweep`: each axis at its value nearest nominal
+    (ties follow their leaders)."""
+    out = {d: float(v[np.argmin(np.abs(v - cv.NOMINAL[d]))]) for d, v in sweep.values.items()}
+    out.update({f: out[lead] for f, lead in sweep.ties.items()})
+    return out
 
 
 class Engine:
@@ -115,22 +157,24 @@ def _show(view, summary, columns: dict) -> None:
 
 
 class Session:
-    """One browser session of the app: its widgets, and the latest-wins computation queue."""
+    """One browser session of the app: its widgets, and the latest-wins computation queue.
 
-    def __init__(self, doc, source: LiveSource, engine: Engine, executor, sweep: str | None):
+    `sweep`: the sweep shown first; `first`: the live map's columns at its `initial_condition`
+    (`Engine.columns`, computed once by `make_server`: a page request computes no region)."""
+
+    def __init__(self, doc, source: LiveSource, engine: Engine, executor, sweep: str, first: dict):
         from bokeh.layouts import column, row
         from bokeh.models import Div, Select
 
         self.doc, self.source, self.engine, self.executor = doc, source, engine, executor
         self.busy, self.pending, self.seq = False, None, 0
         names = [s.name for s in source.spec.sweeps]
-        self.select = Select(title="sweep", value=sweep or names[0], options=names, width=300,
+        self.select = Select(title="sweep", value=sweep, options=names, width=300,
                              css_classes=["pendjax-sweep"])
         self.sliders = column()
         self.status = Div(text="", width=330, css_classes=["pendjax-status"])
         self.summary = Div(text="", width=330)
-        cond = self._initial(self.select.value)
-        first = executor.submit(engine.columns, cond, {"sweep": self.select.value, "seq": 0}).result()
+        cond = json.loads(first["cond"][0])["condition"]
         n = len(engine.beta_r)
         self.live = map_figure(engine.beta_r, engine.r, first, f"live: stable_region on {n} × {n}",
                                envelope_beta=engine.beta_r, width=600, css="pendjax-map-live")
@@ -155,19 +199,12 @@ class Session:
         doc.title = f"pendjax live explorer: {source.path.name}"
         self._sweep(self.select.value, first)
 
-    def _initial(self, name: str) -> dict:
-        """The condition first shown for sweep `name`: each axis at its value nearest nominal."""
-        sweep = self.source.spec.sweep(name)
-        out = {d: float(v[np.argmin(np.abs(v - cv.NOMINAL[d]))]) for d, v in sweep.values.items()}
-        out.update({f: out[lead] for f, lead in sweep.ties.items()})
-        return out
-
     def _sweep(self, name: str, first: dict | None = None) -> None:
         """Show sweep `name`: its sliders, at the condition nearest nominal."""
         from bokeh.models import Slider
 
         sweep = self.source.spec.sweep(name)
-        cond = self._initial(name)
+        cond = initial_condition(sweep)
         sliders = []
         for d in sweep.varying:
             values = sweep.values[d]
@@ -212,7 +249,7 @@ class Session:
         try:
             self._apply_columns(future.result())
         except Exception as err:  # shown on the page: the server keeps serving
-            self.status.text = f"error: {type(err).__name__}: {err}"
+            self.status.text = html.escape(f"error: {type(err).__name__}: {err}")
         if self.pending is not None:
             self._submit()
 
@@ -233,31 +270,39 @@ def _free_port(host: str) -> int:
 
 
 def make_server(source: LiveSource, *, host: str = "127.0.0.1", port: int = 0,
-                grid: int = LIVE_GRID, sweep: str | None = None):
-    """The Bokeh `Server` of the live app (not started), with its region program compiled.
+                grid: int = LIVE_GRID, sweep: str | None = None, log=None):
+    """The Bokeh `Server` of the live app (not started), with its region program compiled and
+    the first map computed.
 
     `host`: the address to bind (loopback by default; another address exposes the app to the
     network); `port`: 0 picks a free one; `grid`: points per axis of the live region; `sweep`:
-    the sweep shown first. Raises `OSError` where the address cannot be bound, `AtlasError` for
-    an unknown sweep.
+    the sweep shown first; `log`: called with one line before the compile (which takes a minute
+    or more without a warm compile cache). Raises `OSError` where the address cannot be bound
+    (before the compile), `AtlasError` for an unknown sweep.
     """
     from bokeh.application import Application
     from bokeh.application.handlers.function import FunctionHandler
     from bokeh.server.server import Server
 
-    if sweep is not None and sweep not in {s.name for s in source.spec.sweeps}:
-        raise AtlasError(f"{source.path}: no sweep {sweep!r}; it has "
-                         f"{', '.join(s.name for s in source.spec.sweeps)}")
+    names = [s.name for s in source.spec.sweeps]
+    if sweep is not None and sweep not in names:
+        raise AtlasError(f"{source.path}: no sweep {sweep!r}; it has {', '.join(names)}")
+    sweep = sweep or names[0]
     engine = Engine(source.spec, grid)
     executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="pendjax-live")
     port = port or _free_port(host)
     origins = {f"{h}:{port}" for h in ("localhost", "127.0.0.1", host)}
     if host not in LOOPBACK:
         origins |= {f"{socket.gethostname()}:{port}", f"{socket.getfqdn()}:{port}"}
-    app = Application(FunctionHandler(lambda doc: Session(doc, source, engine, executor, sweep)))
+    first: dict = {}  # the first map of every page, computed below (before any page is served)
+    app = Application(FunctionHandler(
+        lambda doc: Session(doc, source, engine, executor, sweep, first)))
     server = Server({"/": app}, address=host, port=port, allow_websocket_origin=sorted(origins))
-    first = source.spec.sweep(sweep) if sweep else source.spec.sweeps[0]
-    engine.region({d: float(v[0]) for d, v in first.conditions().items()})  # compile, once
+    if log is not None:
+        log(f"pendjax: compiling the live explorer's region program ({grid} × {grid} grid; a "
+            "minute or more on a first run, seconds once the compile cache holds it)…")
+    first.update(engine.columns(initial_condition(source.spec.sweep(sweep)),
+                                {"sweep": sweep, "seq": 0}))
     return server
 
 
@@ -268,7 +313,7 @@ def serve(source: LiveSource, **kwargs) -> None:
         print(f"pendjax: warning: binding {host}: the live explorer is reachable from other "
               "machines, and anyone who reaches it can run computations here", file=sys.stderr)
     start = time.perf_counter()
-    server = make_server(source, **kwargs)
+    server = make_server(source, **kwargs, log=lambda line: print(line, file=sys.stderr, flush=True))
     shown = f"[{host}]" if ":" in host else host
     print(f"pendjax: live explorer of {source.path} at http://{shown}:{server.port}/ "
           f"(ready in {time.perf_counter() - start:.1f} s; Ctrl-C stops it)", flush=True)
