@@ -203,7 +203,7 @@ def test_the_build_says_it_compiles_then_counts_chunks(tmp_path, capsys):
     bars = [line for line in lines[1:] if "tiny.h5" in line]
     assert bars and "4/4" in bars[-1] and "chunk" in bars[-1], bars[-1]  # chunk/s or s/chunk
     assert all(re.search(r"\b\d/4\b", bar) for bar in bars)
-    assert "cond" not in err
+    assert not any("cond" in bar for bar in bars)     # not "cond": a δ_c point is no condition
     assert out.startswith(f"{tmp_path / 'tiny.h5'}: 4 conditions and 3 δ_c points in ")
 
 
