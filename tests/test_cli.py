@@ -82,7 +82,9 @@ def test_query_json_matches_lookup(synthetic, capsys):
     label, margin = lookup.classify(0.05, 0.2, vx=22.0)
     assert got == {"label": label.name, "code": int(label), "margin": margin,
                    "margin_units": "rad/s", "sweep": "vx",
-                   "query": {"beta_r": 0.05, "r": 0.2, "vx": 22.0}}
+                   "query": {"beta_r": 0.05, "r": 0.2, "vx": 22.0},
+                   "condition": {"delta": 0.0, "vx": 22.0, "slip_f": 0.0, "slip_r": 0.0, "load_shift": 0.0},
+                   "clipped": [], "nominal": []}
     # no stable column: margin -inf is null in strict JSON; the label says why
     assert main(["atlas", "query", str(synthetic), "--beta-r", "0.45", "--r", "0.0", "--vx", "22",
                  "--json"]) == 0

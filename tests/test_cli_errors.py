@@ -1,7 +1,7 @@
 """No user error of any subcommand prints a traceback: a table of bad inputs per subcommand, each
 answered by one line `pendjax: error: ...` on stderr naming what is wrong, exit status 2, no
 output and no file left behind; CSV input with a byte-order mark, line numbers of bad rows,
-duplicate and unknown columns; budgets refused before any work; the UNDECIDED warning of a
+duplicate columns and columns the output would add; budgets refused before any work; the UNDECIDED warning of a
 build."""
 
 import os
@@ -46,7 +46,7 @@ def files(tmp_path_factory):
     csv = {"short.csv": "beta_r,r,vx\n0.1,0.2,20\n0.1,0.2\n",
            "long.csv": "beta_r,r,vx\n0.1,0.2,20,7\n",
            "twice.csv": "beta_r,r,vx,vx\n0.1,0.2,20,30\n",
-           "unknown.csv": "beta_r,r,speed\n0.1,0.2,20\n",
+           "output_name.csv": "beta_r,r,vx,label\n0.1,0.2,20,x\n",
            "no_r.csv": "beta_r,vx\n0.1,20\n",
            "word.csv": "beta_r,r,vx\n0.1,0.2,20\n0.1,0.2,fast\n",
            "inf.csv": "beta_r,r,vx\n0.1,inf,20\n",
@@ -122,7 +122,7 @@ CASES = [
      "short.csv line 3: 2 field(s), the header has 3"),
     (["atlas", "query", f("atlas.h5"), "--csv", f("long.csv")], "long.csv line 2: 4 field(s)"),
     (["atlas", "query", f("atlas.h5"), "--csv", f("twice.csv")], "line 1: column 'vx' appears twice"),
-    (["atlas", "query", f("atlas.h5"), "--csv", f("unknown.csv")], "line 1: unknown column 'speed'"),
+    (["atlas", "query", f("atlas.h5"), "--csv", f("output_name.csv")], "line 1: column 'label' is a name the output adds"),
     (["atlas", "query", f("atlas.h5"), "--csv", f("no_r.csv")], "line 1: no column 'r'"),
     (["atlas", "query", f("atlas.h5"), "--csv", f("word.csv")], "line 3, column vx: 'fast' is not a number"),
     (["atlas", "query", f("atlas.h5"), "--csv", f("inf.csv")], "line 2, column r: 'inf' is not a finite"),
@@ -211,7 +211,8 @@ def test_a_csv_with_a_byte_order_mark_and_blanks_reads_as_without(files, tmp_pat
                      str(out), "--group", "vx"]) == 0
         results.append(out.read_text().splitlines())
     assert results[0] == results[1]
-    assert results[0][0] == "beta_r,r,vx,label,margin"
+    assert results[0][0] == ("beta_r,r,vx,label,margin,sweep,condition_delta,condition_vx,"
+                             "condition_slip_f,condition_slip_r,condition_load_shift,clipped,nominal")
     labels = [line.split(",")[3] for line in results[0][1:]]
     want = Lookup.open(files / "atlas.h5").classify([0.1, -0.2, 0.0, 0.0], [0.2, 0.5, np.nan, np.nan],
                                                     vx=[20, 31.5, 25, 25], group="vx").label
