@@ -42,6 +42,7 @@ import weakref
 
 import jax
 import numpy as np
+from jax import export as jax_export  # a submodule `import jax` alone loads only in newer JAX
 from jax.sharding import PartitionSpec as P
 
 _store: pathlib.Path | None = None
@@ -336,7 +337,7 @@ class StoredProgram:
         path, key = found
         try:
             stored = pickle.loads(unseal(key, path.read_bytes()))  # only once its signature checks
-            exported = jax.export.deserialize(stored["exported"])
+            exported = jax_export.deserialize(stored["exported"])
             out_tree = jax.tree_util.tree_structure(stored["skeleton"])
         except Exception:  # missing, partial, unsigned, renamed or from another layout: export afresh
             exported, out_tree = self._export(tree, avals, static, path, key)
@@ -355,7 +356,7 @@ class StoredProgram:
 
         specs = [jax.ShapeDtypeStruct(shape, dtype, weak_type=weak) for shape, dtype, weak in avals]
         try:
-            exported = jax.export.export(jax.jit(flat))(*specs)
+            exported = jax_export.export(jax.jit(flat))(*specs)
         except Exception as err:  # a program export does not support: trace as plain jit
             _log.debug("%s: not stored, export failed: %s", self.name, err)
             return None, None
