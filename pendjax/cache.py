@@ -44,8 +44,11 @@ import math
 import os
 import pathlib
 
-OFF = ("", "0", "off", "none")
-"""Values of `PENDJAX_CACHE_DIR` that disable the cache."""
+from . import _env
+
+OFF = _env.FALSE
+"""Values of `PENDJAX_CACHE_DIR` that disable the cache (any case): the off spellings of every
+switch (`pendjax._env.FALSE`)."""
 
 DEFAULT_MAX_MB = 2048
 """Default bound of the compiled programs, MB (a default atlas's programs take about 35 MB)."""
@@ -137,10 +140,10 @@ def _private_group(gid: int) -> bool:
 
 def trace_store_dir() -> pathlib.Path | None:
     """Where `enable_compilation_cache` keeps traced programs (`pendjax.tracestore`):
-    `traces/` in `cache_dir()`; None where the cache is off or `PENDJAX_TRACE_STORE` is one of
-    the `OFF` values."""
+    `traces/` in `cache_dir()`; None where the cache is off or the switch `PENDJAX_TRACE_STORE`
+    is off (`pendjax._env.flag`: a value that is no switch raises ValueError naming it)."""
     path = cache_dir()
-    if path is None or os.environ.get("PENDJAX_TRACE_STORE", "on").strip().lower() in OFF:
+    if path is None or not _env.flag("PENDJAX_TRACE_STORE", default=True):
         return None
     return path / "traces"
 

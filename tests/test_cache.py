@@ -27,7 +27,7 @@ def test_cache_directory_precedence(monkeypatch, tmp_path):
     assert cache.cache_dir() == tmp_path / "jax"
     monkeypatch.setenv("PENDJAX_CACHE_DIR", str(tmp_path / "own"))
     assert cache.cache_dir() == tmp_path / "own"
-    for off in ("", "0", "off", "OFF", "none"):
+    for off in ("", "0", "off", "OFF", "none", "false", "No"):
         monkeypatch.setenv("PENDJAX_CACHE_DIR", off)
         assert cache.cache_dir() is None
         assert cache.enable_compilation_cache() is None       # and nothing is switched on
@@ -61,9 +61,12 @@ def test_trace_store_follows_the_cache(monkeypatch, tmp_path):
     monkeypatch.setenv("PENDJAX_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.delenv("PENDJAX_TRACE_STORE", raising=False)
     assert cache.trace_store_dir() == tmp_path / "cache" / "traces"
-    for off in ("0", "off", "none"):
+    for off in ("0", "off", "none", "false", "NO"):
         monkeypatch.setenv("PENDJAX_TRACE_STORE", off)
         assert cache.trace_store_dir() is None
+    monkeypatch.setenv("PENDJAX_TRACE_STORE", "sometimes")
+    with pytest.raises(ValueError, match="PENDJAX_TRACE_STORE='sometimes' is not a switch"):
+        cache.trace_store_dir()
     monkeypatch.setenv("PENDJAX_TRACE_STORE", "on")
     monkeypatch.setenv("PENDJAX_CACHE_DIR", "off")
     assert cache.trace_store_dir() is None      # no cache, no store
