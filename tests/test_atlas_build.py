@@ -46,10 +46,12 @@ def cli(env, *args):
 
 
 def contents(path):
-    """Every dataset and attribute of an HDF5 file, less the creation/completion times."""
+    """Every dataset and attribute of an HDF5 file, less the creation/completion times, the spec's
+    path and the checksum of the root attributes (which covers the first and the last)."""
     out = {}
     with h5py.File(path, "r") as f:
-        out["/"] = {k: v for k, v in f.attrs.items() if k not in ("created", "completed", "spec_source")}
+        out["/"] = {k: v for k, v in f.attrs.items()
+                    if k not in ("created", "completed", "spec_source", "attributes_sha256")}
         f.visititems(lambda name, obj: out.__setitem__(name, obj[...]) if isinstance(obj, h5py.Dataset) else None)
     return out
 

@@ -113,6 +113,9 @@ def test_a_dataset_declaring_more_than_it_stores_is_refused_before_it_is_read(
     assert bad.stat().st_size < 1 * MiB
     refused(bad, match, capsys)
     assert peak_bytes(lambda: open_quietly(bad)) < 16 * MiB  # was 256 MiB: the axis was read
+    set_attribute(bad, "/", "complete", 0, reseal=False)  # an incomplete file's axes are stored too
+    refused(bad, match, capsys, allow_incomplete=True)
+    assert peak_bytes(lambda: open_quietly(bad, allow_incomplete=True)) < 16 * MiB
 
 
 def test_an_incomplete_file_reads_no_more_unwritten_data_than_the_memory_limit(tmp_path, capsys):

@@ -20,7 +20,7 @@ import h5py
 import pytest
 
 from pendjax.atlas import build as atlas_build
-from pendjax.atlas import store
+from pendjax.atlas import integrity, store
 from test_atlas_build import ROOT, TINY, assert_same_contents
 
 FAULT = (TINY.read_text().replace("num = 32", "num = 16").replace("chunk = 2", "chunk = 1")
@@ -144,6 +144,7 @@ def test_a_killed_overwrite_keeps_the_old_file_until_the_new_one_is_complete(ref
     shutil.copyfile(reference, out)
     with h5py.File(out, "r+") as f:  # as if built from another spec
         f.attrs["spec_sha256"] = "0" * 64
+        integrity.seal(f)
     old = out.read_bytes()
     killed_at(env, spec, out, "chunk:2", "--overwrite")
     assert out.read_bytes() == old and left(tmp_path) == {"a.h5", "a.h5.lock", "a.h5.part"}

@@ -3,8 +3,9 @@ the data a file declares are stored in it, the checksums of the attributes, type
 and the invariants of the stored values.
 
 - **Storage** (`check_stored`, before anything is read): a dataset's chunks must be stored (a
-  complete file has every chunk; an incomplete one reads its unwritten chunks as fill values, at
-  most `budget.limits().memory` bytes of them in all) and big enough to hold what they declare
+  complete file has every chunk, and so have the axes of any file, written with its header; the
+  variables of an incomplete one read their unwritten chunks as fill values, at most
+  `budget.limits().memory` bytes of them in all) and big enough to hold what they declare
   (uncompressed: at least their size; deflate: at least 1/`DEFLATE_MAX_RATIO` of it), with no
   filter the format does not write. So a small file cannot make a reader allocate gigabytes.
 - **Attribute checksums** (`seal`, `verify`, format version 4): each object (the root, each sweep
@@ -148,8 +149,8 @@ def verify(obj, required: bool) -> bool:
 
 def check_stored(d: h5py.Dataset, complete: bool) -> int:
     """Check, from metadata alone, that `d`'s data are stored in the file (see the module
-    docstring); returns the bytes reading it yields from no stored data (fill values, 0 in a
-    complete file)."""
+    docstring; `complete`: all of them must be); returns the bytes reading it yields from no
+    stored data (fill values, 0 where `complete`)."""
     plist = d.id.get_create_plist()
     filters = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
     unknown = [f for f in filters if f not in _FILTERS]
@@ -176,10 +177,10 @@ def check_stored(d: h5py.Dataset, complete: bool) -> int:
 def check_unstored(nbytes: int) -> None:
     """Refuse an incomplete file whose unwritten data (read as fill values) exceed the memory
     limit of `pendjax.budget` (a file cannot make a reader allocate more than that from nothing)."""
-    limit = budget.limits().memory
-    require(limit is None or nbytes <= limit,
-            f"declares {_size(nbytes)} of data it does not store, above the memory limit "
-            f"{_size(limit)} ({budget.ENV_MEMORY})")
+    limit = budget.limits().memory if nbytes else None
+    if limit is not None and nbytes > limit:
+        raise Invalid(f"declares {_size(nbytes)} of data it does not store, above the memory "
+                      f"limit {_size(limit)} ({budget.ENV_MEMORY})")
 
 
 def _size(nbytes) -> str:

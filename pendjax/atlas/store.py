@@ -6,9 +6,11 @@ scales (the condition axes, `beta_r`, `r`, `slot`, `eig`, `interval`) and the va
 dimensions.
 A file is complete only when its root attribute `complete` is 1; a build writes `<name>.part` and
 renames it when done. Every dataset of a version 3 file carries a Fletcher-32 checksum, which HDF5
-verifies whenever it is read, and `open_atlas` checks the whole layout (`check_layout`) before any
-reader uses it: a damaged or forged file is an `AtlasError` naming the file and the dataset, never
-a raw h5py error or a silent wrong answer. The format is described in docs/atlas-format.md.
+verifies whenever it is read, and every object of a version 4 file a SHA-256 of its attributes;
+`open_atlas` checks the whole layout (`check_layout`: first the declared sizes against what the
+file stores, then the values and their invariants, `integrity`) before any reader uses it: a
+damaged or forged file is an `AtlasError` naming the file and the dataset, never a raw h5py error,
+a large allocation or a silent wrong answer. The format is described in docs/atlas-format.md.
 """
 
 from __future__ import annotations
@@ -840,7 +842,7 @@ def _group_layout(f: h5py.File, name: str, version: int, complete: bool, where: 
                  "no Fletcher-32 checksum (every dataset of a version 3 file has one)")
         integrity.verify(d, required=version >= 4)
         integrity.text(d.attrs, "long_name", "")
-        unstored += integrity.check_stored(d, complete)
+        unstored += integrity.check_stored(d, complete or key not in VARIABLES)  # axes: always
     sizes = {}
     for axis, min_size in [*((d, 1) for d in dims), ("beta_r", 2), ("r", 2)]:
         where[0] = f"{name}/{axis}"
