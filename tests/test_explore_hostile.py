@@ -31,8 +31,9 @@ TIR = ROOT / "tests" / "data" / "tir" / "externdata_sample.tir"
 NO_BROWSER = browser.missing()
 needs_browser = pytest.mark.skipif(NO_BROWSER is not None, reason=str(NO_BROWSER))
 
-HOSTILE = '</script><script>window.__pwned=1</script><img src=x onerror="window.__pwned=1"><!--'
-"""Script, as a spec's text, an HDF5 group name or a file name may hold it (no '/' nor "'")."""
+HOSTILE = ('</script><script>window.__pwned=1</script><img src=x onerror="window.__pwned=1">'
+           '<!--$$x$$')
+"""Script (and TeX), as a spec's text, an HDF5 group name or a file name may hold it (no "/", no "'")."""
 
 FILE_NAME = '<img src=x onerror="window.__pwned=1">.h5'
 
@@ -104,13 +105,18 @@ def sha256(path) -> str:
 
 
 def div_texts(doc) -> list[str]:
-    """The HTML of every `Div` of a Bokeh document (what the browser parses as markup)."""
+    """The HTML of every `Div` of a Bokeh document (what the browser parses as markup), each
+    checked to show TeX delimiters as typed."""
     from bokeh.models import Div
 
-    return [m.text for m in doc.models if isinstance(m, Div)]
+    divs = [m for m in doc.models if isinstance(m, Div)]
+    assert all(m.disable_math for m in divs)
+    return [m.text for m in divs]
 
 
 def test_every_text_from_the_file_is_escaped_in_the_page_html(atlas, page, monkeypatch):
+    from bokeh.models import PlainText, Title
+
     text = page.read_text(encoding="utf-8")
     for fragment in (HOSTILE, "<img src=x", "<script>window"):
         assert fragment not in text, fragment
@@ -122,6 +128,8 @@ def test_every_text_from_the_file_is_escaped_in_the_page_html(atlas, page, monke
     for html in shown:
         assert "<img" not in html and "<script" not in html and "</script" not in html, html
         assert "&lt;img src=x onerror=&quot;window.__pwned=1&quot;&gt;" in html, html
+    titles = [m.text for m in doc.models if isinstance(m, Title) and m.text]
+    assert titles and all(isinstance(t, PlainText) for t in titles)  # "$$…$$" would be TeX
     classes = [c for m in doc.models for c in getattr(m, "css_classes", [])]
     assert classes and all(c.replace("-", "").replace("_", "").isalnum() for c in classes), classes
 

@@ -32,9 +32,9 @@ condition) and `readout()` (the text of the hover/click readout).
 
 **Text from files.** Names, descriptions, titles and file names come from the atlas and its spec,
 which anyone may have written: every such text is HTML-escaped where the page shows it as HTML
-(`Div` texts) and turned into a plain token where it names a CSS class (`css_name`); the rest
-reaches the page as data in Bokeh's document JSON (escaped by Bokeh) or as text (titles, select
-options), never as code.
+(`html_div`, TeX off) and turned into a plain token where it names a CSS class (`css_name`); a
+figure's title is `PlainText` (never TeX); the rest reaches the page as data in Bokeh's document
+JSON (escaped by Bokeh) or as text (the page's title, select options), never as code.
 
 The live mode (a Bokeh server computing regions between the nodes) is
 `pendjax.atlas.explore_live`; it reuses the figures and the JavaScript of this module.
@@ -124,6 +124,14 @@ def css_name(name: str) -> str:
     '_' and '-' (a spec's sweep names are), else "x-" and the hex of its UTF-8 bytes, so no
     text from a file can break or reach out of the page's class attributes."""
     return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else "x-" + name.encode().hex()
+
+
+def html_div(text: str, **kwargs):
+    """A Bokeh `Div` showing `text` as HTML (every text from a file in it escaped by the caller),
+    "$$…$$" and other TeX delimiters shown as typed (`disable_math`)."""
+    from bokeh.models import Div
+
+    return Div(text=text, disable_math=True, **kwargs)
 
 
 def float_list(a) -> list:
@@ -380,11 +388,11 @@ def map_figure(beta_r, r, columns: dict, title: str, *, envelope_beta, k: int = 
 
     **Returns:** `MapView` (figure, readout, sources).
     """
-    from bokeh.models import ColumnDataSource, Div, LinearColorMapper
+    from bokeh.models import ColumnDataSource, LinearColorMapper, PlainText, Title
     from bokeh.plotting import figure
 
     db, dr = beta_r[1] - beta_r[0], r[1] - r[0]
-    fig = figure(title=title, width=width, height=520, css_classes=[css],
+    fig = figure(title=Title(text=PlainText(title)), width=width, height=520, css_classes=[css],
                  x_range=(beta_r[0] - db / 2, beta_r[-1] + db / 2),
                  y_range=(r[0] - dr / 2, r[-1] + dr / 2),
                  x_axis_label=cv.BETA_R.label, y_axis_label=cv.R.label,
@@ -415,7 +423,7 @@ def map_figure(beta_r, r, columns: dict, title: str, *, envelope_beta, k: int = 
         fig.line(**off, color="black", line_dash="dashed", legend_label="r_lo / r_hi")
         fig.legend.label_text_font_size = "9pt"
         fig.add_layout(fig.legend[0], "right")
-    readout = Div(text="hover over or click the map for a grid point's label and margin",
+    readout = html_div("hover over or click the map for a grid point's label and margin",
                   width=width, css_classes=[css + "-readout"])
     view = dict(map=source, beta=[float(v) for v in beta_r], r=[float(v) for v in r], k=k,
                 readout=readout, display=[label.name for label in DISPLAY],
@@ -493,7 +501,7 @@ def sweep_panel(nodes: SweepNodes, total_grid: tuple[int, int]):
 
     Returns (layout, the `views` entry of `pjx_api`)."""
     from bokeh.layouts import column, row
-    from bokeh.models import ColumnDataSource, Div
+    from bokeh.models import ColumnDataSource
 
     start = nodes.start()
     first = nodes.columns(start)
@@ -510,13 +518,13 @@ def sweep_panel(nodes: SweepNodes, total_grid: tuple[int, int]):
             f"<b>downsampled</b>: every {nodes.k}-th grid point along β_r and r shown ({shown} of "
             f"{nb} × {nr}; a page shows at most {MAX_NODE_CELLS} points per condition and "
             f"{MAX_TOTAL_CELLS} in all)")
-    header = Div(text=f"<b>{html.escape(nodes.name)}</b>: {html.escape(nodes.description or 'sweep')}"
+    header = html_div(f"<b>{html.escape(nodes.name)}</b>: {html.escape(nodes.description or 'sweep')}"
                  f" — {nodes.size} condition(s); map: {note}", width=900,
                  css_classes=[f"pendjax-note-{css}"])
     index = nodes.index(start)
     sliders = [_slider(s, index[s.name], f"pendjax-slider-{css}-{s.name}")
                for s in nodes.sliders]
-    summary = Div(text=first["readout"], width=420, css_classes=[f"pendjax-summary-{css}"])
+    summary = html_div(first["readout"], width=420, css_classes=[f"pendjax-summary-{css}"])
     alongs = [along_figure(s, first, index[s.name]) for s in nodes.sliders]
     for q, (_, a) in enumerate(alongs):
         a["q"] = q
@@ -548,7 +556,7 @@ def explorer_document(atlas_path, *, sweep: str | None = None,
     """
     from bokeh.document import Document
     from bokeh.layouts import column
-    from bokeh.models import Div, Select
+    from bokeh.models import Select
 
     path = pathlib.Path(atlas_path)
     lookup = Lookup.open(path)
@@ -569,7 +577,7 @@ def explorer_document(atlas_path, *, sweep: str | None = None,
                     css_classes=["pendjax-sweep"], width=420)
     select.js_on_change("value", js("for (const [name, p] of Object.entries(panels)) "
                                     "p.visible = name === cb_obj.value", panels=panels))
-    intro = Div(text=f"<h2>pendjax atlas explorer</h2><p><code>{html.escape(path.name)}</code>: "
+    intro = html_div(f"<h2>pendjax atlas explorer</h2><p><code>{html.escape(path.name)}</code>: "
                 f"{html.escape(title)}. Move a "
                 "slider to step through the stored conditions; hover over or click the map for the "
                 "label and signed margin (rad/s, &gt; 0 inside the stable region) of a grid point, "

@@ -36,8 +36,8 @@ import numpy as np
 
 from .. import conventions as cv
 from .errors import AtlasError
-from .explore import (SweepNodes, display_codes, equilibrium_columns, float_list, js, map_columns,
-                      map_figure, summary_html)
+from .explore import (SweepNodes, display_codes, equilibrium_columns, float_list, html_div, js,
+                      map_columns, map_figure, summary_html)
 from .lookup import Lookup
 from .spec import AtlasSpec, load_spec, parse_spec
 from .store import open_atlas
@@ -164,7 +164,7 @@ class Session:
 
     def __init__(self, doc, source: LiveSource, engine: Engine, executor, sweep: str, first: dict):
         from bokeh.layouts import column, row
-        from bokeh.models import Div, Select
+        from bokeh.models import Select
 
         self.doc, self.source, self.engine, self.executor = doc, source, engine, executor
         self.busy, self.pending, self.seq = False, None, 0
@@ -172,8 +172,8 @@ class Session:
         self.select = Select(title="sweep", value=sweep, options=names, width=300,
                              css_classes=["pendjax-sweep"])
         self.sliders = column()
-        self.status = Div(text="", width=330, css_classes=["pendjax-status"])
-        self.summary = Div(text="", width=330)
+        self.status = html_div("", width=330, css_classes=["pendjax-status"])
+        self.summary = html_div("", width=330)
         cond = json.loads(first["cond"][0])["condition"]
         n = len(engine.beta_r)
         self.live = map_figure(engine.beta_r, engine.r, first, f"live: stable_region on {n} × {n}",
@@ -187,14 +187,14 @@ class Session:
             self.stored = map_figure(nodes.beta_r, nodes.r, cols, "nearest stored node",
                                      envelope_beta=nodes.beta_r_full, width=400,
                                      css="pendjax-map-stored", legend=False)
-            self.stored_summary = Div(text=cols["readout"], width=330)
+            self.stored_summary = html_div(cols["readout"], width=330)
             views["stored"] = self.stored.view
             panels.append(column(self.stored.figure, self.stored.readout))
         self.select.on_change("value", lambda attr, old, new: self._sweep(new))
         controls = [self.select, self.sliders, self.status, self.summary]
         if self.stored_summary is not None:
-            controls += [Div(text="<b>nearest stored node</b>"), self.stored_summary]
-        doc.add_root(column(Div(text="<h2>pendjax live explorer</h2>"), row(column(*controls), *panels)))
+            controls += [html_div("<b>nearest stored node</b>"), self.stored_summary]
+        doc.add_root(column(html_div("<h2>pendjax live explorer</h2>"), row(column(*controls), *panels)))
         doc.js_on_event("document_ready", js("pjx_api(views, () => 'live')", views=views))
         doc.title = f"pendjax live explorer: {source.path.name}"
         self._sweep(self.select.value, first)
