@@ -424,7 +424,7 @@ def map_figure(beta_r, r, columns: dict, title: str, *, envelope_beta, k: int = 
         fig.legend.label_text_font_size = "9pt"
         fig.add_layout(fig.legend[0], "right")
     readout = html_div("hover over or click the map for a grid point's label and margin",
-                  width=width, css_classes=[css + "-readout"])
+                       width=width, css_classes=[css + "-readout"])
     view = dict(map=source, beta=[float(v) for v in beta_r], r=[float(v) for v in r], k=k,
                 readout=readout, display=[label.name for label in DISPLAY],
                 names={str(int(label)): label.name for label in Label})
@@ -518,9 +518,9 @@ def sweep_panel(nodes: SweepNodes, total_grid: tuple[int, int]):
             f"<b>downsampled</b>: every {nodes.k}-th grid point along β_r and r shown ({shown} of "
             f"{nb} × {nr}; a page shows at most {MAX_NODE_CELLS} points per condition and "
             f"{MAX_TOTAL_CELLS} in all)")
-    header = html_div(f"<b>{html.escape(nodes.name)}</b>: {html.escape(nodes.description or 'sweep')}"
-                 f" — {nodes.size} condition(s); map: {note}", width=900,
-                 css_classes=[f"pendjax-note-{css}"])
+    header = html_div(f"<b>{html.escape(nodes.name)}</b>: "
+                      f"{html.escape(nodes.description or 'sweep')} — {nodes.size} condition(s); "
+                      f"map: {note}", width=900, css_classes=[f"pendjax-note-{css}"])
     index = nodes.index(start)
     sliders = [_slider(s, index[s.name], f"pendjax-slider-{css}-{s.name}")
                for s in nodes.sliders]
@@ -578,12 +578,12 @@ def explorer_document(atlas_path, *, sweep: str | None = None,
     select.js_on_change("value", js("for (const [name, p] of Object.entries(panels)) "
                                     "p.visible = name === cb_obj.value", panels=panels))
     intro = html_div(f"<h2>pendjax atlas explorer</h2><p><code>{html.escape(path.name)}</code>: "
-                f"{html.escape(title)}. Move a "
-                "slider to step through the stored conditions; hover over or click the map for the "
-                "label and signed margin (rad/s, &gt; 0 inside the stable region) of a grid point, "
-                "as <code>pendjax atlas query</code> gives them. Colours: green stable ○, red "
-                "unstable with a stable region ★, blue no stable region △, grey undecided; "
-                "dashed: r_lo / r_hi.</p>", width=900, css_classes=["pendjax-intro"])
+                     f"{html.escape(title)}. Move a slider to step through the stored conditions; "
+                     "hover over or click the map for the label and signed margin (rad/s, &gt; 0 "
+                     "inside the stable region) of a grid point, as <code>pendjax atlas "
+                     "query</code> gives them. Colours: green stable ○, red unstable with a stable "
+                     "region ★, blue no stable region △, grey undecided; dashed: r_lo / r_hi.</p>",
+                     width=900, css_classes=["pendjax-intro"])
     doc = Document()
     doc.add_root(column(intro, select, *panels.values()))
     doc.js_on_event("document_ready", js("pjx_api(views, () => select.value)", views=views,
