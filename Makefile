@@ -10,7 +10,7 @@ OUT    ?= out
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,cluster,notebooks]'
+	$(PY) -m pip install --quiet -e '.[test,cluster,notebooks,explorer]'
 	touch $(STAMP)
 
 ## run: set up, build the default atlas, print what it found and write the plots to $(OUT)/

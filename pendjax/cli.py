@@ -487,6 +487,10 @@ def _port(text: str) -> int:
 
 
 def run_explore(args) -> int:
+    import importlib.util
+
+    if importlib.util.find_spec("bokeh") is None:
+        raise CliError("the explorer needs Bokeh, an optional dependency: pip install 'pendjax[explorer]'")
     if not args.live:
         if args.grid is not None or args.host != "127.0.0.1" or args.port != 5006:
             print("pendjax: error: --host, --port and --grid are for --live", file=sys.stderr)

@@ -271,3 +271,17 @@ def test_a_warning_is_one_line_naming_no_source_file(tmp_path, capsys):
     assert err[0].startswith("pendjax: warning: front.tir: [DEFLECTION_LOAD_CURVE] is written twice")
     assert err[1].startswith("pendjax: error: sweep.shift.load_shift")
     assert len(err) == 2 and warnings.showwarning is shown
+
+
+def test_the_explorer_without_bokeh_names_the_extra(files, monkeypatch, capsys):
+    """Bokeh is an optional dependency (`pendjax[explorer]`): without it `atlas explore` is one
+    line saying what to install."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bokeh" else real(name, *a))
+    out = files / "page.html"
+    assert main(["atlas", "explore", str(files / "atlas.h5"), "-o", str(out)]) == 2
+    assert capsys.readouterr().err == ("pendjax: error: the explorer needs Bokeh, an optional dependency: "
+                                       "pip install 'pendjax[explorer]'\n")
+    assert not out.exists()

@@ -48,14 +48,14 @@ import json
 import math
 import pathlib
 import re
-import tomllib
 
 import numpy as np
 
 from .. import conventions as cv
 from ..conventions import LABEL_COLOURS, LABEL_LEGENDS, EquilibriumKind, Label, Outcome
-from .errors import AtlasError
+from .errors import AtlasError, SpecError
 from .lookup import Lookup
+from .spec import read_toml
 from .store import SweepData, open_atlas
 
 MAX_NODE_CELLS = 128 * 128
@@ -542,8 +542,8 @@ def sweep_panel(nodes: SweepNodes, total_grid: tuple[int, int]):
 def _title(spec_text: str) -> str:
     """The `title` of an atlas's stored spec ("" if none or unreadable)."""
     try:
-        return str(tomllib.loads(spec_text).get("title", ""))
-    except tomllib.TOMLDecodeError:
+        return str(read_toml(spec_text).get("title", ""))
+    except SpecError:  # bad TOML, nested too deeply, an integer too long
         return ""
 
 
