@@ -123,3 +123,17 @@ def test_progress_is_off_in_library_calls_and_on_when_asked(atlas, tmp_path, cap
         for _ in range(3):
             bar.update(1)
     assert "steps" in capsys.readouterr().err
+
+
+def test_a_default_name_that_is_the_atlas_by_a_link_is_refused(atlas, tmp_path, capsys):
+    """No command writes over its input: a figure's default name that is a hard link to the atlas
+    is refused in one line, and the atlas is left as it was."""
+    folder = tmp_path / "figs"
+    folder.mkdir()
+    before = atlas.read_bytes()
+    with open_atlas(atlas) as f:
+        name = plot.one_axis_sweeps(f)[0]
+    (folder / f"{atlas.stem}_{name}.png").hardlink_to(atlas)
+    assert main(["atlas", "plot", str(atlas), "--sweep", name, "-o", str(folder)]) == 2
+    assert "is the atlas" in capsys.readouterr().err
+    assert atlas.read_bytes() == before

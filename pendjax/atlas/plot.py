@@ -210,6 +210,10 @@ def plot_atlas(path, sweeps=None, *, output=None, fmt: str = "png", style: str =
                 raise ValueError(f"{out}: no such folder (a file name needs a suffix: "
                                  f"{', '.join('.' + f for f in FORMATS)})")
             targets = [out / f"{path.stem}_{name}.{fmt}" for name in names]
+        for target in targets:  # a default name may be the atlas itself by another name (a link)
+            if target.exists() and target.samefile(path):
+                raise AtlasError(f"{target}: is the atlas {path} (a link to it); write the figure "
+                                 "elsewhere")
         written = []
         with progress_bar(len(names), progress and len(names) > 1, f"plot {path.name}", "fig") as bar:
             for name, target in zip(names, targets):
