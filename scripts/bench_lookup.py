@@ -108,7 +108,7 @@ def bench_sweep(path, lookup: Lookup, atlas: Atlas, name: str, n: int, repeat: i
 
 def synthetic_paper_atlas(folder: pathlib.Path) -> pathlib.Path:
     sys.path.insert(0, str(ROOT / "tests"))
-    from test_lookup import write_synthetic  # the tests' synthetic atlas, any layout
+    from helpers import write_synthetic  # the tests' synthetic atlas, any layout
 
     return write_synthetic(folder / "paper_layout.h5", (ROOT / "atlas" / "paper.toml").read_text())
 

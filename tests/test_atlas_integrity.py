@@ -15,7 +15,7 @@ from pendjax.atlas.lookup import Lookup
 from pendjax.atlas.query import Atlas
 from pendjax.atlas.store import open_atlas
 from pendjax.cli import main
-from test_lookup import random_full_queries, write_synthetic
+from helpers import random_full_queries, write_synthetic
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from pendjax.atlas.lookup import Lookup
 from pendjax.atlas.report import steering_closure
 from pendjax.cli import main
 from pendjax.conventions import NO_SLOT, ContinuationEvent, EquilibriumKind
-from test_lookup import random_full_queries, write_synthetic
+from helpers import random_full_queries, write_synthetic
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SLOTS = 3

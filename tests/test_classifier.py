@@ -18,7 +18,7 @@ from pendjax.atlas.query import Atlas
 from pendjax.cli import main
 from pendjax.atlas.lookup import Label, Lookup
 from pendjax.conventions import Outcome
-from test_lookup import random_full_queries, surfaces, write_random, write_synthetic
+from helpers import random_full_queries, surfaces, write_random, write_synthetic
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 
 import pendjax  # noqa: E402
 from pendjax.atlas.lookup import Lookup  # noqa: E402
-from test_lookup import write_synthetic  # noqa: E402
+from helpers import write_synthetic  # noqa: E402
 
 
 @pytest.fixture(scope="module")

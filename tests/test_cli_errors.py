@@ -19,7 +19,7 @@ from pendjax.cli import main, undecided_warnings
 from pendjax.conventions import Outcome
 from test_atlas_build import ROOT, TINY
 from test_faults import FAULT
-from test_lookup import small_spec, write_atlas, write_synthetic
+from helpers import small_spec, write_atlas, write_synthetic
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@ surfaces are linear in every axis, so multilinear interpolation must reproduce t
 the grid; also the jax-free, one-way imports, NaN and out-of-range handling, and the sweep choice."""
 
 import math
-import pathlib
 import subprocess
 import sys
 
@@ -12,129 +11,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pendjax.atlas import build as atlas_build
+from helpers import ROOT, random_full_queries, surfaces, write_random, write_synthetic
 from pendjax.atlas import interp, store
-from pendjax.atlas.spec import parse_spec
 from pendjax.atlas import lookup as lookup_module
 from pendjax.atlas.lookup import Label, Lookup, OutOfRange
-from pendjax.conventions import NO_SLOT, EquilibriumKind, Outcome
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-TINY = (ROOT / "atlas" / "tiny.toml").read_text()
-
-
-def small_spec(sweeps: str) -> str:
-    """atlas/tiny.toml's vehicle on a 9 × 13 grid (β_r step 0.125 rad, r step 0.25 rad/s), no
-    δ_c, with the `[sweep.*]` tables of `sweeps`."""
-    return TINY[: TINY.index("[grid]")] + """
-[grid]
-beta_r = { start = -0.5, stop = 0.5, num = 9 }
-r = { start = -1.5, stop = 1.5, num = 13 }
-[numerics]
-critical = false
-""" + sweeps
-
-
-SPEC = small_spec("""[sweep.vx]
-vx = [10.0, 20.0, 30.0, 40.0]
-[sweep.slip]
-slip_f = [0.0, 0.1]
-slip_r = "slip_f"
-[sweep.full]
-delta = [-0.04, 0.0, 0.04]
-vx = [15.0, 25.0, 35.0]
-slip_f = [-0.1, 0.1]
-slip_r = [-0.1, 0.1]
-load_shift = [-0.1, 0.0, 0.1]
-""")
-
-BETA_EDGE = 0.3
-"""Columns with β_r above this hold no stable point (NaN surfaces)."""
-
-
-def surfaces(beta_r, delta, vx, slip_f, slip_r, load_shift):
-    """The synthetic (r_lo, r_hi), linear in every argument (rad/s)."""
-    r_lo = -1.0 + 0.4 * beta_r + 0.01 * (vx - 25.0) + 2.0 * delta + 0.5 * slip_f
-    r_hi = 1.0 - 0.3 * beta_r - 0.01 * (vx - 25.0) + 2.0 * delta - 0.3 * slip_r + 0.2 * load_shift
-    return r_lo, r_hi
-
-
-def no_equilibrium(vx):
-    """Conditions of the synthetic atlas without a stable equilibrium."""
-    return vx >= 40.0
-
-
-def write_atlas(path, spec_text: str, columns) -> pathlib.Path:
-    """An atlas at `path` with the layout of `spec_text` (nothing computed) whose region arrays
-    come from `columns(conditions, beta_r, r)`: a dict of `interval_lo`, `interval_hi`
-    (n, nβ, K; NaN: no interval), `exists` (n,) and `labels` (n, nβ, nr), and optionally
-    `n_intervals`; the envelope, counts and equilibria follow from them. Returns the path."""
-    spec = parse_spec(spec_text, check_model=False)
-    part = atlas_build.part_path(path)
-    beta_r, r = spec.grid.axes()
-    first = spec.sweeps[0]
-    intervals = columns(first.conditions(), beta_r, r)["interval_lo"].shape[-1]
-    with store.AtlasWriter.create(part, atlas_build.layouts(spec, 2), spec_text=spec.text,
-                                  spec_sha256=spec.sha256, intervals=intervals) as writer:
-        for sweep in spec.sweeps:
-            n = sweep.size
-            arrays = columns(sweep.conditions(), beta_r, r)
-            lo, hi, exists, labels = (arrays[k] for k in ("interval_lo", "interval_hi", "exists",
-                                                          "labels"))
-            held = np.isfinite(lo).sum(-1)
-            last = np.take_along_axis(hi, np.maximum(held - 1, 0)[..., None], -1)[..., 0]
-            kind = np.full((n, 2), EquilibriumKind.NONE, np.int8)  # slot 0: stable where exists
-            kind[:, 0] = np.where(exists, EquilibriumKind.STABLE, EquilibriumKind.NONE)
-            counts = [(labels >= 0).sum((1, 2)), (labels == Outcome.DIVERGED).sum((1, 2)),
-                      (labels == Outcome.UNDECIDED).sum((1, 2))]
-            arrays = {
-                "r_lo": lo[..., 0], "r_hi": np.where(held > 0, last, np.nan),
-                "n_intervals": held.astype(np.int16), **arrays,
-                "multi_interval": (held > 1).astype(np.int8),
-                "n_undecided_column": store.undecided_per_column(labels),
-                "area": np.zeros(n), "primary": np.where(exists, 0, NO_SLOT).astype(np.int8),
-                "n_stable": counts[0], "n_diverged": counts[1], "n_undecided": counts[2],
-                "eq_beta_r": np.zeros((n, 2)), "eq_r": np.zeros((n, 2)), "eq_kind": kind,
-                "eq_eig_re": np.zeros((n, 2, 2)), "eq_eig_im": np.zeros((n, 2, 2)),
-            }
-            writer.write(sweep.name, "region", np.arange(n), arrays)
-            if spec.numerics.critical:
-                m = int(np.prod(atlas_build.job_shape(sweep, "critical")))
-                writer.write(sweep.name, "critical", np.arange(m),
-                             {"delta_c": np.zeros(m), "delta_c_neg": np.zeros(m)})
-        return writer.finish(path)
-
-
-def linear_columns(c, beta_r, r):
-    """The columns of the synthetic `surfaces` (one interval each; labels consistent with them:
-    slot 0 inside, DIVERGED outside)."""
-    args = [c[a][:, None] for a in ("delta", "vx", "slip_f", "slip_r", "load_shift")]
-    r_lo, r_hi = surfaces(beta_r[None, :], *args)
-    gone = (beta_r[None, :] > BETA_EDGE) | no_equilibrium(c["vx"])[:, None]
-    r_lo, r_hi = np.where(gone, np.nan, r_lo), np.where(gone, np.nan, r_hi)
-    inside = (r[None, None, :] >= r_lo[..., None]) & (r[None, None, :] <= r_hi[..., None])
-    return {"interval_lo": r_lo[..., None], "interval_hi": r_hi[..., None],
-            "exists": (~no_equilibrium(c["vx"])).astype(np.int8),
-            "labels": np.where(inside, 0, Outcome.DIVERGED).astype(np.int8)}
-
-
-def write_synthetic(path, spec_text: str = SPEC) -> pathlib.Path:
-    """An atlas at `path` with the layout of `spec_text` and the synthetic `surfaces`."""
-    return write_atlas(path, spec_text, linear_columns)
 
 
 @pytest.fixture(scope="module")
 def synthetic(tmp_path_factory):
     return write_synthetic(tmp_path_factory.mktemp("atlas") / "synthetic.h5")
-
-
-def random_full_queries(rng, n):
-    """Queries inside the "full" sweep, β_r within the columns that hold stable points."""
-    return dict(beta_r=rng.uniform(-0.5, 0.25, n), r=rng.uniform(-1.5, 1.5, n),
-                delta=rng.uniform(-0.04, 0.04, n), vx=rng.uniform(15, 35, n),
-                slip_f=rng.uniform(-0.1, 0.1, n), slip_r=rng.uniform(-0.1, 0.1, n),
-                load_shift=rng.uniform(-0.1, 0.1, n))
 
 
 def test_margin_reproduces_linear_surfaces_off_grid(synthetic):
@@ -155,37 +40,6 @@ def test_scalar_path_equals_array_path(synthetic):
         one = atlas.classify(**{name: float(v[k]) for name, v in q.items()})
         assert isinstance(one.label, Label) and isinstance(one.margin, float)
         assert one.label == batch.label[k] and one.margin == batch.margin[k]
-
-
-def random_columns(c, beta_r, r):
-    """Columns of 0–2 random stable intervals (nonlinear in every axis: no interpolation rule
-    reproduces them by accident), `exists` random where no column is stable, and random
-    UNDECIDED points outside the intervals; the same for the same conditions."""
-    rng = np.random.default_rng(int.from_bytes(
-        np.stack([c[a] for a in ("delta", "vx", "slip_f", "slip_r", "load_shift")]).tobytes()[:8],
-        "little") % 2 ** 32)
-    n, nb = c["vx"].size, beta_r.size
-    edges = np.sort(rng.uniform(r[0], r[-1], (n, nb, 4)), axis=-1)
-    count = rng.integers(0, 3, (n, nb))
-    keep = np.arange(2)[None, None, :] < count[..., None]
-    lo, hi = np.where(keep, edges[..., 0::2], np.nan), np.where(keep, edges[..., 1::2], np.nan)
-    inside = np.any((r[None, None, None, :] >= lo[..., None]) & (r <= hi[..., None]), axis=2)
-    labels = np.where(inside, 0, Outcome.DIVERGED)
-    labels = np.where(~inside & (rng.random(labels.shape) < 0.08), Outcome.UNDECIDED, labels)
-    exists = (count.max(axis=1) > 0) | (rng.random(n) < 0.5)
-    return {"interval_lo": lo, "interval_hi": hi, "exists": exists.astype(np.int8),
-            "labels": labels.astype(np.int8)}
-
-
-RANDOM_SPEC = SPEC + """[sweep.uneven]
-vx = [10.0, 11.0, 11.5, 20.0, 33.0, 40.0]
-"""
-"""SPEC and a sweep on a non-uniform axis (located through `interp.cell_guess`'s table)."""
-
-
-def write_random(path) -> pathlib.Path:
-    """An atlas of `random_columns` with the layout of `RANDOM_SPEC`."""
-    return write_atlas(path, RANDOM_SPEC, random_columns)
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from pendjax._progress import progress_bar  # noqa: E402
 from pendjax.atlas import plot  # noqa: E402
 from pendjax.atlas.store import open_atlas  # noqa: E402
 from pendjax.cli import main  # noqa: E402
-from test_lookup import write_synthetic  # noqa: E402
+from helpers import write_synthetic  # noqa: E402
 
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "pdf": b"%PDF", "svg": b"<?xml"}
 

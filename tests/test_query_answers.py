@@ -5,7 +5,7 @@ sweep; CSV logs with extra columns; the out-of-range check under `jit` on every 
 and numpy classifiers agreeing bit for bit on region edges, with and without x64; readable
 reprs of `Atlas` and `Lookup`.
 
-The atlases are written directly (tests/test_lookup.py's `write_atlas`: no region program is
+The atlases are written directly (tests/helpers.py's `write_atlas`: no region program is
 compiled), with surfaces linear in every axis where an expected value is needed."""
 
 import json
@@ -19,12 +19,12 @@ from pendjax.atlas.lookup import Lookup, OutOfRange
 from pendjax.atlas.query import Atlas
 from pendjax.cli import main
 from pendjax.conventions import CONDITION_NAMES, Outcome
-from test_lookup import RANDOM_SPEC, SPEC, surfaces, write_atlas, write_synthetic
+from helpers import RANDOM_SPEC, SPEC, surfaces, write_atlas, write_synthetic
 
 
 @pytest.fixture(scope="module")
 def synthetic(tmp_path_factory):
-    """tests/test_lookup.py's synthetic atlas: sweeps "vx", "slip" (slip_r tied to slip_f) and
+    """tests/helpers.py's synthetic atlas: sweeps "vx", "slip" (slip_r tied to slip_f) and
     the 5-D "full" (δ ±0.04, v_x 15–35, slips ±0.1, ΔF ±0.1); the nominal point is the
     conventions' (δ = 0, v_x = 25, no slip, ΔF = 0)."""
     return write_synthetic(tmp_path_factory.mktemp("answers") / "synthetic.h5")

@@ -19,9 +19,7 @@ from pendjax.atlas.query import Atlas
 from pendjax.conventions import Outcome
 from pendjax.grid import StateGrid, Window
 from pendjax.options import ContinuationOptions, RegionOptions
-from test_classifier_v2 import SPEC as V2_SPEC
-from test_classifier_v2 import columns as v2_columns
-from test_lookup import small_spec, write_atlas, write_synthetic
+from helpers import INTERVALS_SPEC, interval_columns, small_spec, write_atlas, write_synthetic
 
 SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -150,7 +148,8 @@ def test_a_query_of_anything_but_real_numbers_is_refused_on_every_path(synthetic
 
 @pytest.fixture(scope="module")
 def v2(tmp_path_factory):
-    path = write_atlas(tmp_path_factory.mktemp("validation") / "v2.h5", V2_SPEC, v2_columns)
+    path = write_atlas(tmp_path_factory.mktemp("validation") / "intervals.h5", INTERVALS_SPEC,
+                       interval_columns)
     return Lookup.open(path), Atlas.open(path)
 
 

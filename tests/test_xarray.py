@@ -16,7 +16,7 @@ from pendjax.atlas import store
 from pendjax.atlas.contents import AxisValues
 from pendjax.atlas.lookup import Lookup
 from pendjax.conventions import EquilibriumKind, Label, Outcome
-from test_lookup import write_synthetic
+from helpers import write_synthetic
 
 GRID = pj.StateGrid(beta_r=(-0.5, 0.5, 16), r=(-1.5, 1.5, 20))
 

@@ -1,6 +1,7 @@
-"""Classifier v2 (`pendjax.atlas.interp`) on synthetic atlases with several stable intervals per
-column, interval counts that change inside a cell, UNDECIDED columns and truncated columns, on
-the numpy, scalar and JAX paths; and a built atlas with a deliberately short horizon."""
+"""The classifier's stable intervals and UNDECIDED answers (`pendjax.atlas.interp`): synthetic
+atlases with several stable intervals per column, interval counts that change inside a cell,
+UNDECIDED columns and truncated columns, on the numpy, scalar and JAX paths; and a built atlas
+with a deliberately short horizon."""
 
 import jax
 import jax.numpy as jnp
@@ -14,59 +15,13 @@ from pendjax.atlas.query import Atlas
 from pendjax.atlas.spec import parse_spec
 from pendjax.atlas.store import open_atlas
 from pendjax.conventions import Outcome
-from test_lookup import TINY, small_spec, write_atlas
-
-SPEC = small_spec("""[sweep.gap]
-vx = [10.0, 20.0, 30.0]
-[sweep.split]
-vx = [10.0, 20.0]
-delta = 0.01
-""")
-DR = 0.25
-"""The r step of SPEC's grid, rad/s."""
-
-
-def gap_surfaces(beta_r, vx):
-    """The two intervals [lo, a] and [b, hi] of the "gap" sweep, linear in β_r and v_x (rad/s)."""
-    lo, hi = -1.0 + 0.01 * (vx - 25.0), 1.0 - 0.01 * (vx - 25.0)
-    g = 0.2 * beta_r + 0.004 * (vx - 20.0)
-    return lo, g - 0.25, g + 0.25, hi
-
-
-def columns(c, beta_r, r):
-    """Both sweeps. "gap": two intervals per column; the columns β_r ≥ 0.375 also hold an
-    UNDECIDED point above their upper interval (1 of 13: below `UNDECIDED_SHARE`). "split": at
-    v_x = 10 the intervals [−1, −0.2], [0.2, 1], at v_x = 20 the single [−1, 1]; column
-    β_r = −0.5 holds no stable point and one UNDECIDED one; column β_r = 0.5 holds three
-    intervals, two stored."""
-    n, nb = c["vx"].size, beta_r.size
-    lo, hi = np.full((n, nb, 2), np.nan), np.full((n, nb, 2), np.nan)
-    if c["delta"][0] == 0.0:  # the "gap" sweep
-        l, a, b, h = gap_surfaces(beta_r[None, :], c["vx"][:, None])
-        lo[..., 0], hi[..., 0], lo[..., 1], hi[..., 1] = l, a, b, h
-    else:
-        lo[..., 0], hi[..., 0] = -1.0, 1.0
-        lo[c["vx"] == 10.0, :, 0], hi[c["vx"] == 10.0, :, 0] = -1.0, -0.2
-        lo[c["vx"] == 10.0, :, 1], hi[c["vx"] == 10.0, :, 1] = 0.2, 1.0
-        lo[:, 0], hi[:, 0] = np.nan, np.nan
-        lo[:, -1], hi[:, -1] = [-1.0, -0.25], [-0.5, 0.25]
-    inside = np.any((r[None, None, None, :] >= lo[..., None]) & (r <= hi[..., None]), axis=2)
-    labels = np.where(inside, 0, Outcome.DIVERGED).astype(np.int8)
-    count = np.isfinite(lo).sum(-1)
-    if c["delta"][0] == 0.0:
-        above = (r[None, None, :] > hi[..., 1, None]) & (r <= hi[..., 1, None] + DR)
-        labels[:, beta_r >= 0.375] = np.where(above, Outcome.UNDECIDED, labels)[:, beta_r >= 0.375]
-    else:
-        labels[:, 0, 6] = Outcome.UNDECIDED
-        labels[:, -1, 9:] = np.where(r[9:] <= 1.0, 0, Outcome.DIVERGED)  # the third interval
-        count[:, -1] = 3
-    return {"interval_lo": lo, "interval_hi": hi, "exists": np.ones(n, np.int8),
-            "labels": labels, "n_intervals": count.astype(np.int16)}
-
+from helpers import (INTERVALS_DR, INTERVALS_SPEC, TINY, gap_surfaces, interval_columns,
+                     write_atlas)
 
 @pytest.fixture(scope="module")
 def path(tmp_path_factory):
-    return write_atlas(tmp_path_factory.mktemp("v2") / "v2.h5", SPEC, columns)
+    return write_atlas(tmp_path_factory.mktemp("intervals") / "intervals.h5", INTERVALS_SPEC,
+                       interval_columns)
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +76,8 @@ def test_undecided_points_next_to_an_edge_and_columns_without_stable_points(path
     lookup = paths[0]
     beta_r, vx = 0.4375, 30.0  # half-way between the columns 0.375 and 0.5 (1 UNDECIDED point each)
     hi = gap_surfaces(beta_r, vx)[3]
-    out = lookup.assess(beta_r, np.array([hi - 0.1, hi + 0.1, hi + DR - 0.01, hi + DR + 0.01]),
+    dr = INTERVALS_DR
+    out = lookup.assess(beta_r, np.array([hi - 0.1, hi + 0.1, hi + dr - 0.01, hi + dr + 0.01]),
                         vx=vx, group="gap")
     assert out.label.tolist() == [Label.STABLE, Label.UNDECIDED, Label.UNDECIDED,
                                   Label.UNSTABLE_REGION_EXISTS]
