@@ -22,7 +22,7 @@ run: $(STAMP)
 test: $(STAMP) browser maps
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports
-	$(PY) -m pytest -q -n auto --dist loadfile
+	$(PY) -m pytest -q -n auto --dist loadfile --durations=25
 
 ## maps: a pytest worker maps memory regions by the ten thousand (16 600 after a minute of the
 ## region tests); past the kernel's vm.max_map_count (65 530 by default) XLA:CPU's compiler
