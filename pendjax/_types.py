@@ -1,4 +1,4 @@
-"""Shape-annotated array types of the public signatures (jaxtyping; checked in tests only).
+"""Shape-annotated array types of the public signatures (jaxtyping; tests/test_types.py checks them).
 
 `*batch` is the broadcast shape of a batch of conditions (empty for one condition); `K` the
 equilibrium slots, `nb`, `nr` the grid sizes along β_r and r.
