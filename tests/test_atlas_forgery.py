@@ -14,7 +14,8 @@ import pytest
 
 from pendjax import budget
 from pendjax.atlas import build as atlas_build
-from pendjax.atlas import integrity, store
+from pendjax.atlas import store
+from pendjax.atlas.store import integrity
 from pendjax.atlas.errors import AtlasError
 from pendjax.atlas.spec import load_spec
 from pendjax.cli import main

@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
-from pendjax.atlas import integrity
+from pendjax.atlas.store import integrity
 from pendjax.atlas.errors import AtlasError
 from pendjax.atlas.lookup import Lookup
 from pendjax.atlas.query import Atlas

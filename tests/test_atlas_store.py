@@ -18,8 +18,10 @@ from hypothesis import strategies as st
 
 import pendjax as pj
 from pendjax.atlas import build as atlas_build
-from pendjax.atlas import integrity, provenance, store
+from pendjax.atlas import provenance, store
 from pendjax.atlas.spec import load_spec
+from pendjax.atlas.store import integrity
+from pendjax.atlas.store.writer import hyperslab_runs
 from pendjax.atlas.lookup import Lookup
 from pendjax.atlas.report import steering_closure
 from pendjax.cli import main
@@ -240,6 +242,32 @@ def test_second_writer_is_locked_out(tmp_path):
         store.AtlasWriter.resume(part, spec_sha256=spec.sha256)
 
 
+def test_an_atlas_is_read_where_fcntl_is_missing(fake_atlas):
+    """Windows has no `fcntl`: `pendjax.lookup` imports and classifies from a file without it
+    (a fresh process in which importing `fcntl` fails), with the answers of this process."""
+    path = fake_atlas[0]
+    query = dict(beta_r=np.linspace(-0.4, 0.4, 9).tolist(), r=0.1, delta=0.02)
+    here = Lookup.open(path).classify(**query)
+    code = ("import json, sys\n"
+            "sys.modules['fcntl'] = None  # `import fcntl` raises ImportError, as on Windows\n"
+            "from pendjax.lookup import Lookup\n"
+            f"c = Lookup.open({str(path)!r}).classify(**{query!r})\n"
+            "print(json.dumps([c.label.tolist(), c.margin.tolist()]))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    label, margin = json.loads(proc.stdout)
+    np.testing.assert_array_equal(label, here.label)
+    np.testing.assert_array_equal(margin, here.margin)  # NaN where UNDECIDED, as here
+
+
+def test_a_lock_is_refused_in_a_missing_folder_and_creates_none(tmp_path):
+    out = tmp_path / "missing" / "x.h5"
+    with pytest.raises(store.AtlasError, match=r"x\.h5: cannot create the lock file .* the folder "
+                       r".*missing does not exist"):
+        store.OutputLock(out)
+    assert not out.parent.exists()
+
+
 def bad_files(tmp_path, good):
     """(path, expected message) for a missing, a text, a foreign HDF5 and a truncated file."""
     text = tmp_path / "notes.h5"
@@ -433,7 +461,7 @@ def test_a_chunk_is_written_as_runs_that_cover_exactly_its_entries(shape, data):
     want = np.zeros((*shape, 2), int)
     want[idx] = values
     got = np.zeros_like(want)
-    runs = store._runs(idx)
+    runs = hyperslab_runs(idx)
     for where, rows in runs:
         got[where] = values[rows]
     np.testing.assert_array_equal(got, want)

@@ -2,11 +2,11 @@
 resume to a file identical to an uninterrupted build; concurrent and overwriting builds give one
 complete file and clean refusals.
 
-The kills are deterministic: the environment variable `PENDJAX_TEST_KILL_AT=NAME:K` makes a
-build kill itself the K-th time it passes the point NAME (`pendjax.atlas.store.kill_point`). The
-killed builds run as the user runs them (`python -m pendjax.cli atlas build`, a fresh process
-with two CPU devices, as the test process has); the resumes run here, on the programs this
-process compiled for the reference build."""
+The kills are deterministic: `python tests/faults.py NAME:K ...` runs the CLI with a build that
+kills itself the K-th time it passes the point NAME (the store's seam `pendjax.atlas.store.points`,
+which only tests/faults.py sets). The killed builds run as the user runs them (`pendjax.cli.main`
+in a fresh process with two CPU devices, as the test process has); the resumes run here, on the
+programs this process compiled for the reference build."""
 
 import concurrent.futures
 import os
@@ -16,12 +16,16 @@ import subprocess
 import sys
 import time
 
+import faults
 import h5py
 import pytest
 
 from pendjax.atlas import build as atlas_build
-from pendjax.atlas import integrity, store
+from pendjax.atlas import store
+from pendjax.atlas.store import integrity, points
 from test_atlas_build import ROOT, TINY, assert_same_contents
+
+FAULTS = ROOT / "tests" / "faults.py"
 
 FAULT = (TINY.read_text().replace("num = 32", "num = 16").replace("chunk = 2", "chunk = 1")
          .replace("critical = true", "critical = false")
@@ -49,15 +53,18 @@ def ref(tmp_path_factory):
     return spec, d / "ref.h5"
 
 
+def build_args(spec, out, *flags) -> list[str]:
+    return ["atlas", "build", str(spec), "-o", str(out), "-q", *flags]
+
+
 def command(spec, out, *flags):
-    return [sys.executable, "-m", "pendjax.cli", "atlas", "build", str(spec), "-o", str(out), "-q",
-            *flags]
+    return [sys.executable, "-m", "pendjax.cli", *build_args(spec, out, *flags)]
 
 
 def killed_at(env, spec, out, point, *flags):
-    """Run a build that kills itself at `point` ("NAME:K"); check that it did."""
-    proc = subprocess.run(command(spec, out, *flags), cwd=ROOT, capture_output=True, text=True,
-                          env={**env, "PENDJAX_TEST_KILL_AT": point})
+    """Run a build that kills itself at `point` ("NAME:K", tests/faults.py); check that it did."""
+    proc = subprocess.run([sys.executable, str(FAULTS), point, *build_args(spec, out, *flags)],
+                          cwd=ROOT, capture_output=True, text=True, env=env)
     assert proc.returncode == -signal.SIGKILL, (point, proc.returncode, proc.stderr)
 
 
@@ -201,6 +208,25 @@ def test_a_running_build_refuses_overwrite_resume_and_a_second_build(ref, env, t
     assert first.wait() == 0, first.stderr.read()
     assert left(tmp_path) == {"a.h5"}
     assert_same_contents(out, reference)
+
+
+def test_a_build_passes_every_fault_point_in_order_and_none_without_the_seam(tmp_path,
+                                                                            monkeypatch):
+    """The points tests/faults.py kills at are the store's, in its order: a writer taking its own
+    lock passes `locked` to `renamed` (`data` and `chunk` once per chunk); `salvage` is the
+    resume's (test above). With the seam unset a build passes them with no effect."""
+    from test_atlas_store import write_fake
+
+    write_fake(tmp_path / "plain.h5")  # the seam unset: nothing happens at the points
+    passed = []
+    monkeypatch.setattr(points, "on_point", passed.append)
+    write_fake(tmp_path / "a.h5")
+    chunks = passed.count("chunk")
+    assert chunks > 1 and passed == ["locked", "created", "header", "part",
+                                     *["data", "chunk"] * chunks, "complete", "finish", "renamed"]
+    assert faults.POINTS == (*dict.fromkeys(passed), "salvage")
+    with pytest.raises(ValueError, match="no fault point 'renaming'"):
+        faults.kill_at("renaming:1")
 
 
 def test_the_lock_is_the_processs_own_and_released_with_it(tmp_path):

@@ -450,7 +450,6 @@ def build_atlas(spec, out, *, resume: bool = False, overwrite: bool = False, exe
     part = part_path(out)
     executor = executor or LocalExecutor()
     with store.OutputLock(out):
-        store.kill_point("locked")
         store.temporary_path(part).unlink(missing_ok=True)  # left by a build killed making it
         if overwrite:
             part.unlink(missing_ok=True)

@@ -219,8 +219,8 @@ def sweep_dataset(sweep, decode: bool = True):
         elif name in _xarray.MASKS:
             values, extra = _xarray.mask(values, decode)
         else:
-            extra = store._flags(var, slots) if var.flags is not None else {}
-        variables[name] = xr.Variable(store._var_dims(var.dims, dims), values, {**attrs, **extra})
+            extra = var.flag_attributes(slots) if var.flags is not None else {}
+        variables[name] = xr.Variable(var.dimensions(dims), values, {**attrs, **extra})
     label, extra = _xarray.coded(_xarray.grid_labels(sweep.read("labels"), sweep.read("exists")),
                                  Label, decode)
     variables["label"] = xr.Variable((*dims, "beta_r", "r"), label,

@@ -29,8 +29,8 @@ import struct
 import h5py
 import numpy as np
 
-from .. import budget
-from ..conventions import NO_SLOT, ContinuationEvent, EquilibriumKind
+from ... import budget
+from ...conventions import NO_SLOT, ContinuationEvent, EquilibriumKind
 
 ATTRIBUTES_SHA256 = "attributes_sha256"
 """The attribute holding an object's attribute checksum (hex SHA-256, format version 4)."""
