@@ -15,7 +15,8 @@ _EXPORTS = {
     "Label": "conventions", "Outcome": "conventions", "EquilibriumKind": "conventions",
     "ContinuationEvent": "conventions",
     "RegionOptions": "options", "EquilibriumOptions": "options", "ContinuationOptions": "options",
-    "SeparatrixOptions": "options",
+    "SeparatrixOptions": "options", "PrepareOptions": "options", "QueueOptions": "options",
+    "LabelOptions": "options",
     # parameters and models
     "Vehicle": "params", "Condition": "params", "AbstractModel": "dynamics",
     "RearSlipModel": "dynamics",

@@ -163,13 +163,13 @@ def _region_memory(n: int, options) -> tuple[int, int]:
     columns = nb * (2 * options.max_intervals + 8)
     memory = (BASE_BYTES + batch * points * POINT_BYTES
               + min(batch, SUMMARY_BATCH) * points * SUMMARY_BYTES
-              + batch * (columns * COLUMN_BYTES + options.eq_scan * SCAN_BYTES))
-    return memory, max(points, min(batch * points, options.max_jobs))
+              + batch * (columns * COLUMN_BYTES + options.prepare.eq_scan * SCAN_BYTES))
+    return memory, max(points, min(batch * points, options.label.max_jobs))
 
 
 def region_estimate(n: int, options) -> Estimate:
     """The `Estimate` of one `stable_region` call over `n` conditions with `RegionOptions`
-    `options` (its grid, `max_intervals`, `eq_scan`, `max_jobs`)."""
+    `options` (its grid, `max_intervals`, `prepare.eq_scan`, `label.max_jobs`)."""
     nb, nr = options.grid.shape
     memory, chunk_jobs = _region_memory(n, options)
     return Estimate(what=f"stable_region of {n} condition(s) on a {nb} x {nr} grid", memory=memory,

@@ -4,6 +4,13 @@ Each is an `eqx.Module`. Numeric fields (steps, tolerances, the window, the esca
 pytree leaves, traced inside `jit`, so changing them never recompiles; fields that shape the
 compiled program (array sizes, loop counts, the method, the math namespace) are `static`. Every
 kernel takes one of these as its third argument, `kernel(model, cond, options)`.
+
+`RegionOptions` is nested by the program that reads each part: `PrepareOptions` (the prepare
+program), `QueueOptions` (the work queue's program), `LabelOptions` (the labeller on the host),
+beside the fields they share (grid, method, precision, escape factors). A program takes only
+its part: `RegionOptions.preparation()` is the prepare program's input (`Preparation`),
+`RegionOptions.passes()` the queue program's (`QueuePass`), each built from whole parts, so a
+field added to a part reaches its program, and its cache key, with no list to extend.
 """
 
 from __future__ import annotations
@@ -113,75 +120,26 @@ class SeparatrixOptions(eqx.Module):
         _count("SeparatrixOptions", "max_saddles", self.max_saddles)
 
 
-class RegionOptions(eqx.Module):
-    """Options of a stable-region computation (`pendjax.stable_region`, `classify_states`).
+class PrepareOptions(eqx.Module):
+    """Options of the prepare program (`pendjax.region.prepare`): equilibria, certificates, the
+    horizon and the separatrices of each condition.
 
-    - `grid`: the `StateGrid` (window and resolution; static).
-    - `method`: one of `METHODS` (static; default "refine").
-    - `precision`: one of `PRECISIONS` (static; default "mixed"): how the grid is integrated.
-      "float64" means the table dtype (float32 when JAX runs without x64, and then "mixed"
-      re-checks in float32 with the library functions). Equilibria and certificates are always
-      float64 when x64 is enabled.
-    - `math`: a `MathOps` namespace overriding the one the first (working) pass of `precision`
-      implies (static); the re-check of "mixed" always uses the library functions.
     - `dt`: largest RK4 step, s (smaller where the fastest eigenvalue asks for it: dt ≤ 0.5/|λ|).
     - `horizon`: (k, t_min, t_max): each condition integrates for T = clip(k/λ_slow, t_min,
-      t_max) s, λ_slow the smallest |Re λ| of its stable equilibria and saddles; points not
-      decided by then are integrated on up to `extend`·T.
-    - `escape`: factors by which the window is enlarged (β_r, r) to the escape box.
+      t_max) s, λ_slow the smallest |Re λ| of its stable equilibria and saddles.
     - `cert_radius`: largest extent of a certified Lyapunov set, fraction of the window width.
-    - `lanes`, `steps_per_iter`: work-queue lanes per device, RK4 steps between checks (static).
-    - `group`: lanes stepped together; only the groups holding a live job are stepped, so a
-      queue running out of work costs what is left of it (static).
-    - `max_jobs`: grid points per compiled chunk of the brute-force method (bounds memory;
-      static).
-    - `point_jobs`: listed grid points per queue call of the other passes (static).
-    - `coarse`: method "refine": the first level's stride S is the largest power of two that
-      leaves at least `coarse` cells along the shorter axis (between `coarse` and 2·`coarse`),
-      so S grows with the grid (static).
-    - `guard`: points within `guard` cells of a label change are always integrated (filled
-      points there are integrated; under "mixed", float32 labels there are re-checked;
-      static, ≥ 1).
-    - `margin`: a float32 label is re-checked (under "mixed") when it was decided within this
-      fraction of a decision threshold: the certified level, the escape box (of its width) or
-      the horizon (the last check).
-    - `extend`: a point still undecided at its condition's horizon T is integrated on, up to
-      `extend`·T (the cap; the default 64 makes it at most 64 × 60 s); only then is it
-      UNDECIDED (static; 1: stop at T).
     - `eq_scan`: β_r samples of the equilibrium search over the escape box (static).
-    - `max_intervals`: stable r-intervals kept per β_r column in `Region.intervals` (static).
     - `separatrix`: `SeparatrixOptions` (methods "separatrix" and "both").
     """
 
-    grid: StateGrid = eqx.field(static=True, default=StateGrid())
-    method: str = eqx.field(static=True, default="refine")
-    precision: str = eqx.field(static=True, default="mixed")
-    math: MathOps | None = eqx.field(static=True, default=None)
     dt: float = 0.05
     horizon: tuple = (20.0, 5.0, 60.0)
-    escape: tuple = (2.0, 3.0)
     cert_radius: float = 0.1
-    lanes: int = eqx.field(static=True, default=1024)
-    steps_per_iter: int = eqx.field(static=True, default=8)
-    group: int = eqx.field(static=True, default=64)
-    max_jobs: int = eqx.field(static=True, default=1 << 24)
-    point_jobs: int = eqx.field(static=True, default=1 << 16)
-    coarse: int = eqx.field(static=True, default=4)
-    guard: int = eqx.field(static=True, default=1)
-    margin: float = 1e-3
-    extend: int = eqx.field(static=True, default=64)
     eq_scan: int = eqx.field(static=True, default=512)
-    max_intervals: int = eqx.field(static=True, default=4)
     separatrix: SeparatrixOptions = SeparatrixOptions()
 
     def __check_init__(self):
-        own = "RegionOptions"
-        if self.method not in METHODS:
-            raise ValueError(f"{own}.method must be one of {METHODS}, got {self.method!r}")
-        if self.precision not in PRECISIONS:
-            raise ValueError(f"{own}.precision must be one of {PRECISIONS}, got {self.precision!r}")
-        if self.math is not None and not isinstance(self.math, MathOps):
-            raise TypeError(f"{own}.math must be a fastmath.MathOps namespace, got {self.math!r}")
+        own = "PrepareOptions"
         if _concrete(self.dt):
             _positive(own, "dt", self.dt)
         if _concrete(*self.horizon):
@@ -192,17 +150,189 @@ class RegionOptions(eqx.Module):
                 _positive(own, name, v)
             if t1 < t0:
                 raise ValueError(f"{own}.horizon: t_max ({t1!r}) must be >= t_min ({t0!r})")
+        if _concrete(self.cert_radius):
+            _positive(own, "cert_radius", self.cert_radius)
+        _count(own, "eq_scan", self.eq_scan)
+
+
+class QueueOptions(eqx.Module):
+    """Options of the work queue's compiled program (`pendjax.region.queue`).
+
+    - `lanes`, `steps_per_iter`: lanes per device, RK4 steps between checks (static).
+    - `group`: lanes stepped together; only the groups holding a live job are stepped, so a
+      queue running out of work costs what is left of it (static).
+    - `margin`: a decided job is noted MARGINAL when it was decided within this fraction of a
+      decision threshold: the certified level, the escape box (of its width) or the horizon
+      (the last check); under "mixed" such a float32 label is re-checked.
+    """
+
+    lanes: int = eqx.field(static=True, default=1024)
+    steps_per_iter: int = eqx.field(static=True, default=8)
+    group: int = eqx.field(static=True, default=64)
+    margin: float = 1e-3
+
+    def __check_init__(self):
+        if _concrete(self.margin):
+            _positive("QueueOptions", "margin", self.margin)
+        for name in ("lanes", "steps_per_iter", "group"):
+            _count("QueueOptions", name, getattr(self, name))
+
+
+class LabelOptions(eqx.Module):
+    """Options of the labeller (`pendjax.region.engine.label_grid`, on the host): how it feeds
+    the queue. All static; no compiled program reads them except as the sizes they set.
+
+    - `coarse`: method "refine": the first level's stride S is the largest power of two that
+      leaves at least `coarse` cells along the shorter axis (between `coarse` and 2·`coarse`),
+      so S grows with the grid.
+    - `guard`: points within `guard` cells of a label change are always integrated (filled
+      points there are integrated; under "mixed", float32 labels there are re-checked; ≥ 1).
+    - `extend`: a point still undecided at its condition's horizon T is integrated on, up to
+      `extend`·T (the cap; the default 64 makes it at most 64 × 60 s); only then is it
+      UNDECIDED (1: stop at T).
+    - `point_jobs`: listed grid points per queue call of the refinement and the re-checks.
+    - `max_jobs`: grid points per compiled chunk of the brute-force method (bounds memory).
+    """
+
+    coarse: int = eqx.field(static=True, default=4)
+    guard: int = eqx.field(static=True, default=1)
+    extend: int = eqx.field(static=True, default=64)
+    point_jobs: int = eqx.field(static=True, default=1 << 16)
+    max_jobs: int = eqx.field(static=True, default=1 << 24)
+
+    def __check_init__(self):
+        for name in ("coarse", "guard", "extend", "point_jobs", "max_jobs"):
+            _count("LabelOptions", name, getattr(self, name))
+
+
+_PARTS = {"prepare": PrepareOptions, "queue": QueueOptions, "label": LabelOptions}
+"""The parts of `RegionOptions`, by field name: a flat keyword goes to the part that has it."""
+
+
+def _with_flat(parts: dict, flat: dict) -> dict:
+    """`parts` (name → option object or None: the default) with each flat keyword of `flat`
+    applied to the part that has a field of its name; an unknown keyword is a TypeError."""
+    out = {}
+    for name, cls in _PARTS.items():
+        part = cls() if parts[name] is None else parts[name]
+        mine = {f.name for f in dataclasses.fields(cls)} & flat.keys()
+        out[name] = dataclasses.replace(part, **{k: flat.pop(k) for k in mine}) if mine else part
+    if flat:
+        raise TypeError(f"RegionOptions got unknown option(s) {', '.join(sorted(flat))}; the "
+                        f"options are {', '.join(RegionOptions.option_names())}")
+    return out
+
+
+class QueuePass(eqx.Module):
+    """One kind of pass of the work queue: all that its compiled program reads besides the jobs
+    (`RegionOptions.passes`).
+
+    - `queue`: the `QueueOptions`.
+    - `escape`: the escape factors (β_r, r) of the window (`RegionOptions.escape`).
+    - `precision`: "float32" or "float64" (static): the dtype of the integration.
+    - `math`: the `MathOps` of the field (static).
+    """
+
+    queue: QueueOptions
+    escape: tuple
+    precision: str = eqx.field(static=True)
+    math: MathOps = eqx.field(static=True)
+
+
+class Preparation(eqx.Module):
+    """All that the prepare program of one condition reads besides the model and the condition
+    (`RegionOptions.preparation`).
+
+    - `window`: the analysis `Window` (static, as the grid it comes from).
+    - `escape`: the escape factors (β_r, r): equilibria are searched over the escape box, and a
+      separatrix leaving it stops.
+    - `prepare`: the `PrepareOptions`.
+    - `separatrices`: whether the saddles' stable manifolds are traced (static).
+    """
+
+    window: Window = eqx.field(static=True)
+    escape: tuple
+    prepare: PrepareOptions
+    separatrices: bool = eqx.field(static=True)
+
+    @property
+    def escape_window(self) -> Window:
+        """The escape box of `window` (traced when `escape` is)."""
+        return escape_box(self.window, self.escape, xp=jnp)
+
+    def equilibrium_options(self) -> EquilibriumOptions:
+        """The equilibrium search over the escape box (where stable points are looked for)."""
+        return EquilibriumOptions(window=self.escape_window, scan=self.prepare.eq_scan)
+
+
+class RegionOptions(eqx.Module):
+    """Options of a stable-region computation (`pendjax.stable_region`, `classify_states`),
+    nested by the program that reads them.
+
+    - `grid`: the `StateGrid` (window and resolution; static).
+    - `method`: one of `METHODS` (static; default "refine").
+    - `precision`: one of `PRECISIONS` (static; default "mixed"): how the grid is integrated.
+      "float64" means the table dtype (float32 when JAX runs without x64, and then "mixed"
+      re-checks in float32 with the library functions). Equilibria and certificates are always
+      float64 when x64 is enabled.
+    - `math`: a `MathOps` namespace overriding the one the first (working) pass of `precision`
+      implies (static); the re-check of "mixed" always uses the library functions.
+    - `escape`: factors by which the window is enlarged (β_r, r) to the escape box (read by the
+      prepare program and the queue).
+    - `max_intervals`: stable r-intervals kept per β_r column in `Region.intervals` (static).
+    - `prepare`: `PrepareOptions` (step, horizon, certificates, equilibrium scan, separatrices).
+    - `queue`: `QueueOptions` (lanes, steps per check, groups, margin).
+    - `label`: `LabelOptions` (refinement stride, guard, horizon extension, queue call sizes).
+
+    Each part's fields may also be given flat, as keywords of `RegionOptions` and of `replace`
+    (`RegionOptions(dt=0.02, extend=1)` is `RegionOptions(prepare=PrepareOptions(dt=0.02),
+    label=LabelOptions(extend=1))`); a flat keyword applies to the part given beside it, or to
+    the part's default.
+    """
+
+    grid: StateGrid = eqx.field(static=True)
+    method: str = eqx.field(static=True)
+    precision: str = eqx.field(static=True)
+    math: MathOps | None = eqx.field(static=True)
+    escape: tuple
+    max_intervals: int = eqx.field(static=True)
+    prepare: PrepareOptions
+    queue: QueueOptions
+    label: LabelOptions
+
+    def __init__(self, grid: StateGrid = StateGrid(), method: str = "refine",
+                 precision: str = "mixed", math: MathOps | None = None,
+                 escape: tuple = (2.0, 3.0), max_intervals: int = 4,
+                 prepare: PrepareOptions | None = None, queue: QueueOptions | None = None,
+                 label: LabelOptions | None = None, **flat):
+        self.grid, self.method, self.precision, self.math = grid, method, precision, math
+        self.escape, self.max_intervals = escape, max_intervals
+        parts = _with_flat({"prepare": prepare, "queue": queue, "label": label}, flat)
+        self.prepare, self.queue, self.label = parts["prepare"], parts["queue"], parts["label"]
+
+    def __check_init__(self):
+        own = "RegionOptions"
+        if self.method not in METHODS:
+            raise ValueError(f"{own}.method must be one of {METHODS}, got {self.method!r}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"{own}.precision must be one of {PRECISIONS}, got {self.precision!r}")
+        if self.math is not None and not isinstance(self.math, MathOps):
+            raise TypeError(f"{own}.math must be a fastmath.MathOps namespace, got {self.math!r}")
         if _concrete(*self.escape):
             if len(self.escape) != 2 or not all(_math.isfinite(e) and e > 1 for e in self.escape):
                 raise ValueError(f"{own}.escape must be two factors > 1 (the box must contain the "
                                  f"window), got {self.escape!r}")
-        if _concrete(self.cert_radius):
-            _positive(own, "cert_radius", self.cert_radius)
-        if _concrete(self.margin):
-            _positive(own, "margin", self.margin)
-        for name in ("lanes", "steps_per_iter", "group", "max_jobs", "point_jobs", "coarse",
-                     "guard", "extend", "eq_scan", "max_intervals"):
-            _count(own, name, getattr(self, name))
+        _count(own, "max_intervals", self.max_intervals)
+        for name, cls in _PARTS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise TypeError(f"{own}.{name} must be a {cls.__name__}, got "
+                                f"{getattr(self, name)!r}")
+
+    @staticmethod
+    def option_names() -> tuple[str, ...]:
+        """Every keyword `RegionOptions` takes: its fields and, flat, its parts' fields."""
+        parts = (f.name for cls in _PARTS.values() for f in dataclasses.fields(cls))
+        return (*(f.name for f in dataclasses.fields(RegionOptions)), *parts)
 
     @property
     def integration_math(self) -> MathOps:
@@ -211,45 +341,27 @@ class RegionOptions(eqx.Module):
             return self.math
         return EXACT if self.precision == "float64" else FAST
 
-    def passes(self) -> tuple[RegionOptions, RegionOptions]:
-        """(working, certifying): the options of the queue's two kinds of pass, each with
-        precision "float32" or "float64" and its functions. Under "mixed" the first labels the
-        grid in float32 and the second re-checks in float64 with the library functions; under
-        "float32" or "float64" both are the same."""
-        if self.precision == "mixed":
-            return (self.replace(precision="float32", math=self.integration_math),
-                    self.replace(precision="float64", math=EXACT))
-        return self, self
+    def passes(self) -> tuple[QueuePass, QueuePass]:
+        """(working, certifying) `QueuePass`es. Under "mixed" the first labels the grid in
+        float32 with `integration_math` and the second re-checks in float64 with the library
+        functions; under "float32" or "float64" both are the same."""
+        working = QueuePass(queue=self.queue, escape=self.escape,
+                            precision="float32" if self.precision == "mixed" else self.precision,
+                            math=self.integration_math)
+        if self.precision != "mixed":
+            return working, working
+        return working, QueuePass(queue=self.queue, escape=self.escape, precision="float64",
+                                  math=EXACT)
+
+    def preparation(self, window: Window | None = None,
+                    separatrices: bool | None = None) -> Preparation:
+        """The `Preparation` of these options: `window` (default the grid's) and `separatrices`
+        (default: whether `method` traces them)."""
+        if separatrices is None:
+            separatrices = self.method in ("separatrix", "both")
+        return Preparation(window=self.grid.window if window is None else window,
+                           escape=self.escape, prepare=self.prepare, separatrices=separatrices)
 
     def replace(self, **changes) -> RegionOptions:
-        """A copy with `changes` applied (validated again)."""
+        """A copy with `changes` applied (fields, or parts' fields given flat; validated again)."""
         return dataclasses.replace(self, **changes)
-
-    def for_prepare(self) -> RegionOptions:
-        """These options with every static field that `prepare_one` does not read set to its
-        default, and the grid reduced to its window (2 × 2 points): the prepare program is
-        shared by every resolution, precision and labelling method."""
-        traced = self.method in ("separatrix", "both")
-        w = self.grid.window
-        return RegionOptions(grid=StateGrid((*w.beta_r, 2), (*w.r, 2)),
-                             method="both" if traced else "grid", dt=self.dt,
-                             horizon=self.horizon, escape=self.escape, cert_radius=self.cert_radius,
-                             eq_scan=self.eq_scan, separatrix=self.separatrix)
-
-    def for_queue(self) -> RegionOptions:
-        """These options with every static field that the work queue of listed points does not
-        read set to its default (the grid's geometry reaches that queue as traced values): one
-        compiled queue serves every grid, method and follow-up pass."""
-        return RegionOptions(precision=self.precision, math=self.math, dt=self.dt,
-                             horizon=self.horizon, escape=self.escape, cert_radius=self.cert_radius,
-                             lanes=self.lanes, steps_per_iter=self.steps_per_iter,
-                             group=self.group, margin=self.margin)
-
-    def equilibrium_options(self) -> EquilibriumOptions:
-        """The equilibrium search over the escape box (where stable points are looked for)."""
-        return EquilibriumOptions(window=escape_window(self), scan=self.eq_scan)
-
-
-def escape_window(options: RegionOptions) -> Window:
-    """The escape box of `options.grid`'s window (traced when `escape` is)."""
-    return escape_box(options.grid.window, options.escape, xp=jnp)

@@ -32,6 +32,7 @@ from scipy.integrate import solve_ivp  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 import pendjax as pj  # noqa: E402
+from pendjax._batch import cast_floats  # noqa: E402
 from pendjax.fastmath import FAST, MathOps  # noqa: E402
 from pendjax.region import boundary_cells, certify, run_jobs, trace_separatrices  # noqa: E402
 from pendjax.region.separatrix import near_boundary  # noqa: E402
@@ -154,7 +155,9 @@ def main():
     eq = region.equilibria
     flat = jax.tree.map(lambda a: a[None], cond.broadcast(jnp.float64))
     cert = certify(model, flat, opts).certificates
-    run = lambda: run_jobs(model, flat, cert, opts)
+    working = cast_floats(opts, jnp.float64).passes()[0]  # as stable_region casts them
+    run = lambda: run_jobs(model, flat, cert, working, grid=grid, max_jobs=opts.label.max_jobs,
+                           scale=opts.label.extend)
     t_kernel, (_, _, stats) = best_time(run, args.repeats, "kernel")
     state_steps = float(stats.state_steps)
     dt, steps = float(cert.dt[0]), int(cert.max_steps[0])
@@ -255,7 +258,7 @@ def main():
         agree_scipy_all_within_one_cell=bool(np.all(near_flat[sub][dis_a])),
         agree_numpy_disagree_fraction=float(dis_b.mean()),
         agree_numpy_all_within_one_cell=bool(np.all(near_flat[band_idx][dis_b])),
-        stable_fraction=float(ours.mean()), undecided=int(region.counts[2]),
+        stable_fraction=float(ours.mean()), undecided=int(region.summary.counts[2]),
         boundary_band_fraction=float(near.mean()),
     )
 

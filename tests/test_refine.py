@@ -65,7 +65,7 @@ def test_labels_equal_float64_brute_force_on_the_test_set(test_set_reference, op
     out = pj.stable_region(model_a(), cond, options=options)
     np.testing.assert_array_equal(np.asarray(out.labels), np.asarray(ref.labels))
     np.testing.assert_array_equal(np.asarray(out.counts), np.asarray(ref.counts))
-    if options.method == "refine" and options.coarse == 2:
+    if options.method == "refine" and options.label.coarse == 2:
         # the descent integrated far less than the grid (the rest was filled)
         assert np.all(np.asarray(out.integrated) < 0.8 * GRID.size)
     if options.precision == "mixed":
@@ -137,7 +137,7 @@ def _grid_point(i, j, grid=GRID):
 
 def _off_lattice_column(grid=GRID, options=DEEP):
     """An odd grid column, on no line of any level but the finest (the coarse lattice misses it)."""
-    first = lines(grid.shape[0], strides(grid.shape, options.coarse)[0])
+    first = lines(grid.shape[0], strides(grid.shape, options.label.coarse)[0])
     i = int(first[1]) + 3
     assert i % 2 == 1
     return i

@@ -15,7 +15,6 @@ import json
 import math
 import pathlib
 import re
-import tomllib
 from types import MappingProxyType
 from typing import Any
 from collections.abc import Mapping
@@ -27,7 +26,9 @@ from .. import conventions as cv
 from .. import presets
 from ..grid import StateGrid
 from ..options import RegionOptions
+from . import spec_values as sv
 from .errors import SpecError
+from .spec_values import read_text, read_toml
 
 AXES = cv.CONDITION_NAMES
 """The condition axes, in the order of the stored dimensions."""
@@ -52,69 +53,6 @@ METHODS = ("refine", "grid", "both")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
-# -- small typed readers; each names the dotted key of the value it checks -----------------------
-
-
-def _show(value) -> str:
-    return f"{value!r} ({type(value).__name__})"
-
-
-def _table(value, key: str) -> dict:
-    if not isinstance(value, dict):
-        raise SpecError(f"{key}: expected a table, got {_show(value)}")
-    return value
-
-
-def _known(table: Mapping, key: str, allowed) -> None:
-    for k in table:
-        if k not in allowed:
-            where = f"{key}.{k}" if key else k
-            raise SpecError(f"unknown key {where!r}; allowed here: {', '.join(allowed)}")
-
-
-def _number(value, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(f"{key}: expected a number, got {_show(value)}")
-    if not math.isfinite(value):
-        raise SpecError(f"{key}: expected a finite number, got {value!r}")
-    return float(value)
-
-
-def _positive(value, key: str, unit: str = "") -> float:
-    x = _number(value, key)
-    if x <= 0:
-        raise SpecError(f"{key}: must be > 0{unit}, got {value!r}")
-    return x
-
-
-def _integer(value, key: str, minimum: int, maximum: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise SpecError(f"{key}: expected an integer, got {_show(value)}")
-    if value < minimum:
-        raise SpecError(f"{key}: must be an integer >= {minimum}, got {value!r}")
-    if maximum is not None and value > maximum:
-        raise SpecError(f"{key}: must be an integer <= {maximum}, got {value!r}")
-    return value
-
-
-def _choice(value, key: str, allowed) -> str:
-    if not isinstance(value, str) or value not in allowed:
-        raise SpecError(f"{key}: must be one of {', '.join(map(repr, allowed))}, got {_show(value)}")
-    return value
-
-
-def _boolean(value, key: str) -> bool:
-    if not isinstance(value, bool):
-        raise SpecError(f"{key}: expected true or false, got {_show(value)}")
-    return value
-
-
-def _text(value, key: str) -> str:
-    if not isinstance(value, str):
-        raise SpecError(f"{key}: expected a string, got {_show(value)}")
-    return value
-
-
 # -- axes ------------------------------------------------------------------------------------------
 
 MAX_NUM = 10**6
@@ -129,12 +67,12 @@ def axis_values(value, key: str, *, min_num: int = 1) -> np.ndarray:
     error messages.
     """
     if isinstance(value, dict):
-        _known(value, key, ("start", "stop", "num"))
+        sv.known(value, key, ("start", "stop", "num"))
         for part in ("start", "stop", "num"):
             if part not in value:
                 raise SpecError(f"{key}: a range table needs start, stop and num; {part!r} is missing")
-        start, stop = _number(value["start"], f"{key}.start"), _number(value["stop"], f"{key}.stop")
-        num = _integer(value["num"], f"{key}.num", min_num, MAX_NUM)
+        start, stop = sv.number(value["start"], f"{key}.start"), sv.number(value["stop"], f"{key}.stop")
+        num = sv.integer(value["num"], f"{key}.num", min_num, MAX_NUM)
         if num == 1 and start != stop:
             raise SpecError(f"{key}: num = 1 needs start == stop, got start = {start!r}, stop = {stop!r}")
         if num > 1 and not stop > start:
@@ -144,7 +82,7 @@ def axis_values(value, key: str, *, min_num: int = 1) -> np.ndarray:
     elif isinstance(value, list):
         if not value:
             raise SpecError(f"{key}: axis is empty; give at least {min_num} value(s)")
-        values = np.array([_number(v, f"{key}[{i}]") for i, v in enumerate(value)])
+        values = np.array([sv.number(v, f"{key}[{i}]") for i, v in enumerate(value)])
         if values.size < min_num:
             raise SpecError(f"{key}: needs at least {min_num} values, got {values.size}")
         steps = np.diff(values)
@@ -155,8 +93,8 @@ def axis_values(value, key: str, *, min_num: int = 1) -> np.ndarray:
     else:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SpecError(f"{key}: expected a number, a list of numbers or a {{start, stop, num}} "
-                            f"table, got {_show(value)}")
-        values = np.array([_number(value, key)])
+                            f"table, got {sv.show(value)}")
+        values = np.array([sv.number(value, key)])
     return values
 
 
@@ -217,8 +155,8 @@ def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
     if not _NAME.match(name):
         raise SpecError(f"{key}: a sweep name must be letters, digits and '_' (not starting with a "
                         f"digit), got {name!r}")
-    table = _table(table, key)
-    _known(table, key, AXES + ("description",))
+    table = sv.table(table, key)
+    sv.known(table, key, AXES + ("description",))
     values, ties = {}, {}
     for axis in AXES:
         raw = table.get(axis, nominal[axis])
@@ -242,7 +180,7 @@ def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
                             f"{float(values[follower][bad][0])!r}")
     values = {a: values[a] for a in AXES}
     return Sweep(name=name, values=MappingProxyType(values), ties=MappingProxyType(ties),
-                 description=_text(table.get("description", ""), f"{key}.description"))
+                 description=sv.text(table.get("description", ""), f"{key}.description"))
 
 
 # -- the spec --------------------------------------------------------------------------------------
@@ -261,7 +199,7 @@ class Numerics:
     - `critical`: also compute δ_c(v_x, s_f, s_r, ΔF) on both sides.
     - `region`: the `RegionOptions` of every condition: the spec's [grid], and from [numerics]
       `method` ("refine", the default, "grid" or "both"), `fast` (precision "float32"; absent:
-      the default "mixed"), `step` (`dt`, s) and `horizon`
+      the default "mixed"), `step` (`prepare.dt`, s) and `horizon` (`prepare.horizon`)
       ((k, t_min, t_max): each condition integrates for clip(k/λ_slow, t_min, t_max) s).
     """
 
@@ -343,8 +281,8 @@ class AtlasSpec:
 
 
 def _grid(table) -> StateGrid:
-    table = _table(table, "grid")
-    _known(table, "grid", ("beta_r", "r"))
+    table = sv.table(table, "grid")
+    sv.known(table, "grid", ("beta_r", "r"))
     out = {}
     for axis, default in (("beta_r", DEFAULT_GRID.beta_r), ("r", DEFAULT_GRID.r)):
         raw = table.get(axis)
@@ -353,7 +291,7 @@ def _grid(table) -> StateGrid:
             continue
         key = f"grid.{axis}"
         if not isinstance(raw, dict):
-            raise SpecError(f"{key}: expected a {{start, stop, num}} table, got {_show(raw)}")
+            raise SpecError(f"{key}: expected a {{start, stop, num}} table, got {sv.show(raw)}")
         values = axis_values(raw, key, min_num=2)
         out[axis] = (float(values[0]), float(values[-1]), int(values.size))
     return StateGrid(**out)
@@ -364,48 +302,48 @@ NUMERICS_KEYS = ("dtype", "method", "fast", "step", "horizon", "chunk", "critica
 
 
 def _numerics(table, grid: StateGrid) -> Numerics:
-    table = _table(table, "numerics")
-    _known(table, "numerics", NUMERICS_KEYS)
+    table = sv.table(table, "numerics")
+    sv.known(table, "numerics", NUMERICS_KEYS)
     out, region = {}, {"grid": grid}
     for k, v in table.items():
         key = f"numerics.{k}"
         if k == "dtype":
-            out[k] = _choice(v, key, DTYPES)
+            out[k] = sv.choice(v, key, DTYPES)
         elif k == "method":
-            region["method"] = _choice(v, key, METHODS)
+            region["method"] = sv.choice(v, key, METHODS)
         elif k == "fast":
-            region["precision"] = "float32" if _boolean(v, key) else "float64"
+            region["precision"] = "float32" if sv.boolean(v, key) else "float64"
         elif k == "critical":
-            out[k] = _boolean(v, key)
+            out[k] = sv.boolean(v, key)
         elif k == "step":
-            region["dt"] = _positive(v, key, " s")
+            region["dt"] = sv.positive(v, key, " s")
         elif k == "horizon":
             region["horizon"] = _horizon(v, key)
         elif k == "chunk":
-            out[k] = _integer(v, key, 1)
+            out[k] = sv.integer(v, key, 1)
     return Numerics(**out, region=RegionOptions(**region))
 
 
 def _horizon(value, key: str) -> tuple[float, float, float]:
-    table = _table(value, key)
-    _known(table, key, ("k", "t_min", "t_max"))
+    table = sv.table(value, key)
+    sv.known(table, key, ("k", "t_min", "t_max"))
     for part in ("k", "t_min", "t_max"):
         if part not in table:
             raise SpecError(f"{key}: needs k, t_min and t_max (s); {part!r} is missing")
-    k, t0, t1 = (_positive(table[p], f"{key}.{p}") for p in ("k", "t_min", "t_max"))
+    k, t0, t1 = (sv.positive(table[p], f"{key}.{p}") for p in ("k", "t_min", "t_max"))
     if t1 < t0:
         raise SpecError(f"{key}: t_max ({t1!r}) must be >= t_min ({t0!r})")
     return (k, t0, t1)
 
 
 def _nominal(table) -> dict[str, float]:
-    table = _table(table, "nominal")
-    _known(table, "nominal", AXES)
+    table = sv.table(table, "nominal")
+    sv.known(table, "nominal", AXES)
     out = dict(cv.NOMINAL)
     for axis, raw in table.items():
         key = f"nominal.{axis}"
         if isinstance(raw, (list, dict)):
-            raise SpecError(f"{key}: the nominal point takes one number, got {_show(raw)}")
+            raise SpecError(f"{key}: the nominal point takes one number, got {sv.show(raw)}")
         out[axis] = float(condition_values(axis, raw, key)[0])
     return out
 
@@ -421,38 +359,38 @@ def _tire_class(model: str, key: str):
 
 
 def _tire_table(raw, key: str) -> dict:
-    table = dict(_table(raw, key))
+    table = dict(sv.table(raw, key))
     if "tir" in table:
-        _known(table, key, ("tir", "side", "model"))
-        _text(table["tir"], f"{key}.tir")
+        sv.known(table, key, ("tir", "side", "model"))
+        sv.text(table["tir"], f"{key}.tir")
         if table.get("model", "magic") != "magic":
             raise SpecError(f"{key}.model: a .tir file describes a Magic Formula tire: leave "
-                            f"'model' out or give 'magic', got {_show(table['model'])}")
+                            f"'model' out or give 'magic', got {sv.show(table['model'])}")
         if "side" in table:
-            _choice(table["side"], f"{key}.side", TIR_SIDES)
+            sv.choice(table["side"], f"{key}.side", TIR_SIDES)
         return table
     if "model" not in table:
         raise SpecError(f"{key}: a tire table needs 'model', one of {', '.join(map(repr, TIRE_MODELS))}")
-    model = _choice(table["model"], f"{key}.model", tuple(TIRE_MODELS))
+    model = sv.choice(table["model"], f"{key}.model", tuple(TIRE_MODELS))
     fields = [f.name for f in dataclasses.fields(_tire_class(model, key))]
-    _known(table, key, ["model"] + fields)
+    sv.known(table, key, ["model"] + fields)
     for k, v in table.items():
         if k != "model":
-            _number(v, f"{key}.{k}")
+            sv.number(v, f"{key}.{k}")
     return table
 
 
 def _tires(table) -> dict:
-    table = _table(table, "tires")
-    _known(table, "tires", ("front", "rear"))
+    table = sv.table(table, "tires")
+    sv.known(table, "tires", ("front", "rear"))
     return {axle: _tire_table(raw, f"tires.{axle}") for axle, raw in table.items()}
 
 
 def _vehicle(table, tires: Mapping) -> dict:
-    table = _table(table, "vehicle")
+    table = sv.table(table, "vehicle")
     preset = table.get("preset")
     if preset is None:
-        _known(table, "vehicle", ("preset",) + VEHICLE_FIELDS)
+        sv.known(table, "vehicle", ("preset",) + VEHICLE_FIELDS)
         for k in VEHICLE_REQUIRED:
             if k not in table:
                 raise SpecError(f"vehicle: an explicit vehicle needs {', '.join(VEHICLE_REQUIRED)} "
@@ -462,10 +400,10 @@ def _vehicle(table, tires: Mapping) -> dict:
             raise SpecError("tires.front: an explicit vehicle needs a [tires.front] table "
                             "([tires.rear] defaults to the front tire)")
     else:
-        _choice(preset, "vehicle.preset", tuple(PRESETS))
+        sv.choice(preset, "vehicle.preset", tuple(PRESETS))
     for k, v in table.items():
         if k in VEHICLE_FIELDS:
-            _number(v, f"vehicle.{k}")
+            sv.number(v, f"vehicle.{k}")
     return table
 
 
@@ -546,21 +484,6 @@ def _read_tire_files(tires: Mapping, source: str, given: Mapping | None) -> dict
     return out
 
 
-def read_toml(text: str, source: str = "<string>") -> dict:
-    """The table of TOML `text`; SpecError naming `source` for anything tomllib refuses: bad
-    syntax (with line and column), nesting too deep for the parser, an integer too long to
-    convert."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise SpecError(f"{source}: not valid TOML: {err}") from None
-    except RecursionError:
-        raise SpecError(f"{source}: not a usable spec: its arrays or tables are nested too deeply "
-                        "for the TOML reader") from None
-    except ValueError as err:  # e.g. an integer of more digits than Python converts
-        raise SpecError(f"{source}: not a usable spec: {err}") from None
-
-
 def spec_from_bundle(bundle: str, *, check_model: bool = False) -> AtlasSpec:
     """The `AtlasSpec` of `AtlasSpec.bundle()`'s text (on a worker process)."""
     data = json.loads(bundle)
@@ -578,12 +501,12 @@ def parse_spec(text: str, source: str = "<string>", *, check_model: bool = True,
     sweep's load shifts are checked against the vehicle's static axle loads.
     """
     raw = read_toml(text, source)
-    _known(raw, "", ("title", "description", "vehicle", "tires", "grid", "numerics", "nominal",
+    sv.known(raw, "", ("title", "description", "vehicle", "tires", "grid", "numerics", "nominal",
                      "sweep"))
     if "vehicle" not in raw:
         raise SpecError(f"{source}: missing [vehicle] table (give preset = "
                         f"{' or '.join(map(repr, PRESETS))}, or m, Iz, lf, lr)")
-    sweeps_raw = _table(raw.get("sweep", {}), "sweep")
+    sweeps_raw = sv.table(raw.get("sweep", {}), "sweep")
     if not sweeps_raw:
         raise SpecError(f"{source}: no sweeps; add at least one [sweep.<name>] table")
     tires = _tires(raw.get("tires", {}))
@@ -591,8 +514,8 @@ def parse_spec(text: str, source: str = "<string>", *, check_model: bool = True,
     grid = _grid(raw.get("grid", {}))
     spec = AtlasSpec(
         text=text,
-        title=_text(raw.get("title", ""), "title"),
-        description=_text(raw.get("description", ""), "description"),
+        title=sv.text(raw.get("title", ""), "title"),
+        description=sv.text(raw.get("description", ""), "description"),
         vehicle=MappingProxyType(_vehicle(raw["vehicle"], tires)),
         tires=MappingProxyType(tires),
         grid=grid,
@@ -621,15 +544,4 @@ def _check_load_shift(model, sweep: Sweep) -> None:
 
 def load_spec(path, *, check_model: bool = True) -> AtlasSpec:
     """Read and validate the spec file at `path` (UTF-8 TOML; see `parse_spec`)."""
-    path = pathlib.Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as err:
-        raise SpecError(f"cannot read spec {str(path)!r}: {err.strerror or err}") from err
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as err:
-        line = raw[:err.start].count(b"\n") + 1
-        raise SpecError(f"{path}: line {line}: byte {raw[err.start]:#04x} is not UTF-8 (a TOML "
-                        "spec must be UTF-8 text; save it as UTF-8)") from None
-    return parse_spec(text, str(path), check_model=check_model)
+    return parse_spec(read_text(path), str(path), check_model=check_model)

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from .._linalg import solve_small
 from ..conventions import EquilibriumKind
 from ..equilibrium import Equilibria
-from ..options import RegionOptions
+from ..options import Preparation
 
 _STABLE, _SADDLE = int(EquilibriumKind.STABLE), int(EquilibriumKind.SADDLE)
 
@@ -99,21 +99,23 @@ def horizon_steps(eigvals, kind, valid, dt_max, k_slow, t_min, t_max, rho):
     return dt, jnp.ceil(T / dt).astype(jnp.int32)
 
 
-def certificates_one(model, cond, eq: Equilibria, options: RegionOptions, *, rings: int = 20,
+def certificates_one(model, cond, eq: Equilibria, options: Preparation, *, rings: int = 20,
                      angles: int = 64, margin: float = 0.5, rho: float = 0.5) -> Certificates:
     """Certificates and horizon of one condition whose equilibria are `eq` (exact functions, in
-    the condition's dtype). `rings` × `angles` sample points verify each level, with margin κ =
-    `margin`; the RK4 step is at most ρ/|λ|_max (`rho`)."""
-    k_slow, t_min, t_max = options.horizon
+    the condition's dtype), with the window, step, horizon and certified radius of `options`.
+    `rings` × `angles` sample points verify each level, with margin κ = `margin`; the RK4 step is
+    at most ρ/|λ|_max (`rho`)."""
+    prep = options.prepare
+    k_slow, t_min, t_max = prep.horizon
     f = lambda x: model.rhs(x, cond)
     stable = eq.valid & (eq.kind == _STABLE)
     safe = jnp.where(stable[:, None], eq.points, 0.0)
     A = jax.vmap(jax.jacfwd(f))(safe)
     P = lyapunov_matrix(A)
-    widths = options.grid.widths
-    level = jax.vmap(lambda x0, p: _certified_level(f, x0, p, widths, options.cert_radius, rings,
+    widths = options.window.widths
+    level = jax.vmap(lambda x0, p: _certified_level(f, x0, p, widths, prep.cert_radius, rings,
                                                     angles, margin))(safe, P)
-    dt, steps = horizon_steps(eq.eigvals, eq.kind, eq.valid, options.dt, k_slow, t_min, t_max, rho)
+    dt, steps = horizon_steps(eq.eigvals, eq.kind, eq.valid, prep.dt, k_slow, t_min, t_max, rho)
     saddle = eq.valid & (eq.kind == _SADDLE)
     return Certificates(center=safe, P=jnp.where(stable[:, None], P, 0.0),
                         level=jnp.where(stable, level, 0.0),

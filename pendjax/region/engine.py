@@ -7,7 +7,9 @@ from the first program to the last. The labeller integrates the grid with the wo
 (`queue`), by the coarse-to-fine descent (`refine`, method "refine" and "both") or every point
 (method "grid"), in the working precision, then re-checks at the certifying precision what the
 working precision or a fill could have got wrong (`recheck`, `RegionOptions.passes`); every pass
-integrates a point up to its extended horizon (`RegionOptions.extend`). Its passes loop on the
+integrates a point up to its extended horizon (`LabelOptions.extend`). The options are cast to the
+table dtype once, where a call enters (`stable_region`, `classify_states`), and each program takes
+only its part of them (`RegionOptions.preparation`, `passes`). Its passes loop on the
 host; each needs one sync, for the number of points it integrates. `classify_states` labels
 individual states, each under its own condition, with the same certificates and queue (at the
 certifying precision: scattered states have no neighbours to re-check against).
@@ -70,12 +72,12 @@ def _one_at_a_time(fn):
 def prepare(model, cond: Condition, options: RegionOptions) -> Prepared:
     """`prepare_one` for one condition or a batch (leading axes `cond.shape`), in the table dtype
     (float64 with x64): equilibria, primary slot, certificates, separatrices."""
-    return _prepare(model, cond, options.for_prepare(), table_dtype())
+    return _prepare(model, cond, options.preparation(), table_dtype())
 
 
 def certify(model, cond: Condition, options: RegionOptions) -> Certified:
     """`certify_one` for one condition or a batch: equilibria and the work queue's certificates."""
-    return _certify(model, cond, options.for_prepare(), table_dtype())
+    return _certify(model, cond, options.preparation(separatrices=False), table_dtype())
 
 
 @stored()
@@ -90,46 +92,46 @@ def _summarise(labels, notes, how, prepared, options: RegionOptions):
     return jax.lax.map(one, (labels, notes, how, prepared), batch_size=16)
 
 
-@jax.jit
-def _seeds(prepared: Prepared, options: RegionOptions):
+@functools.partial(jax.jit, static_argnames="grid")
+def _seeds(prepared: Prepared, *, grid: StateGrid):
     """Refinement seeds of a batch: its equilibria and, where traced, its separatrices."""
     curves = None
     if prepared.separatrix is not None:
-        pts, ok = dense_points(prepared.separatrix, options.grid)
+        pts, ok = dense_points(prepared.separatrix, grid)
         lead = pts.shape[:-3]
         curves = jnp.where(ok[..., None], pts, jnp.nan).reshape(lead + (-1, 2))
-    return seed_points(prepared.equilibria.points, curves, grid=options.grid)
+    return seed_points(prepared.equilibria.points, curves, grid=grid)
 
 
 def label_grid(model, padded: Condition, prepared: Prepared, n: int, options: RegionOptions):
     """The `LabelGrid` of the first n conditions of a padded batch (see the module docstring).
 
     `padded`, `prepared`: the batch padded to a power of two (the queue's shapes), `options` the
-    concrete `RegionOptions`. Returns the `LabelGrid` (B = n)."""
-    tdt = table_dtype()
-    working, certifying = (cast_floats(o, tdt) for o in options.passes())
+    `RegionOptions` cast to the table dtype (`cast_floats`). Returns the `LabelGrid` (B = n)."""
+    working, certifying = options.passes()
     how = How.WORKING if options.precision == "mixed" else How.CERTIFIED
-    geometry = points_geometry(options.grid, tdt)
-    cert, scale = prepared.certificates, options.extend
+    geometry = points_geometry(options.grid, table_dtype())
+    cert, label = prepared.certificates, options.label
 
     def certify_points(grid, points, count):
-        return integrate(model, padded, cert, grid, points, count, geometry, certifying,
-                         how=How.CERTIFIED, scale=scale)
+        return integrate(model, padded, cert, grid, points, count, geometry, certifying, label,
+                         how=How.CERTIFIED)
 
     shape = options.grid.shape
     if options.method == "grid":
-        labels, notes, _ = run_jobs(model, first(padded, n), first(cert, n), working, scale=scale)
+        labels, notes, _ = run_jobs(model, first(padded, n), first(cert, n), working,
+                                    grid=options.grid, max_jobs=label.max_jobs, scale=label.extend)
         grid = LabelGrid(labels=labels, notes=notes, how=jnp.full(labels.shape, int(how), jnp.int8))
         redescend = None
     else:
-        seeds = first(_seeds(prepared, cast_floats(options, tdt)), n)
+        seeds = first(_seeds(prepared, grid=options.grid), n)
 
         def redescend(grid):
-            return descend(model, padded, cert, grid, seeds, geometry, working, shape=shape,
-                           how=how, scale=scale)
+            return descend(model, padded, cert, grid, seeds, geometry, working, label, shape=shape,
+                           how=how)
 
         grid = redescend(LabelGrid.empty(n, shape))
-    return verify(grid, certify_points, redescend, guard=options.guard)
+    return verify(grid, certify_points, redescend, guard=label.guard)
 
 
 def region_options(options: RegionOptions | None = None, grid=None, method: str | None = None,
@@ -174,10 +176,10 @@ def stable_region(model, cond: Condition, grid: StateGrid | None = None, *,
     Example: `pj.stable_region(model, pj.Condition(vx=25.0), pj.StateGrid(beta_r=(-0.5, 0.5, 512),
     r=(-1.5, 1.5, 512)))`.
     """
-    options = region_options(options, grid, method, fast)
     tdt = table_dtype()
+    options = cast_floats(region_options(options, grid, method, fast), tdt)
     model = traced_once(model)
-    shape, n, model, padded, prepare_t = prepare_batch(model, cond, options.for_prepare(), tdt)
+    shape, n, model, padded, prepare_t = prepare_batch(model, cond, options.preparation(), tdt)
     budget.check(budget.region_estimate(n, options))  # before any compile: too big is refused
     prepared = _prepare.program(model, padded, prepare_t)
     fields = {}
@@ -185,7 +187,7 @@ def stable_region(model, cond: Condition, grid: StateGrid | None = None, *,
         grid = label_grid(model, padded, prepared, n, options)
         labels, notes, how = (pad_batch(a, bucket(n)) for a in (grid.labels, grid.notes, grid.how))
         summary, (reasons, integrated, certified) = _summarise(labels, notes, how, prepared,
-                                                               cast_floats(options, tdt))
+                                                               options)
         fields = dict(labels=labels, stable=summary.stable, r_lo=summary.r_lo, r_hi=summary.r_hi,
                       intervals=summary.intervals, n_intervals=summary.n_intervals,
                       multi_interval=summary.multi_interval, area=summary.area,
@@ -208,28 +210,28 @@ def classify_states(model, x: State, cond: Condition, *, window=None,
     equilibrium, and x is inside `window`); UNSTABLE_REGION_EXISTS (it does not, while a stable
     equilibrium exists at its condition); NO_STABLE_REGION (no stable equilibrium exists in the
     escape box); UNDECIDED (neither converged nor diverged within the extended horizon,
-    `RegionOptions.extend`, or the field is not finite at x or along the equilibrium curve:
+    `LabelOptions.extend`, or the field is not finite at x or along the equilibrium curve:
     its arithmetic overflowed); INVALID (x is NaN: no label). The states are integrated at the
     certifying precision of `options.precision` (float64 under "mixed" and "float64").
 
     **Arguments:** `window` ((β_r lo, hi), (r lo, hi); default `options.grid`'s window);
     `options`, `fast` as for `stable_region`.
     """
-    options = region_options(options, fast=fast)
-    window = options.grid.window if window is None else Window.make(window)
-    options = options.replace(grid=StateGrid((*window.beta_r, 2), (*window.r, 2)), method="grid")
     tdt = table_dtype()
+    options = cast_floats(region_options(options, fast=fast), tdt)
+    window = options.grid.window if window is None else Window.make(window)
     x = jnp.asarray(x, tdt)
     shape = jnp.broadcast_shapes(cond.shape, x.shape[:-1])
     cond = jax.tree.map(lambda f: jnp.broadcast_to(jnp.asarray(f, tdt), shape), cond)
     xs = jnp.broadcast_to(x, shape + (2,)).reshape(-1, 2)
     model = traced_once(model)
-    _, n, model, padded, prepare_t = prepare_batch(model, cond, options.for_prepare(), tdt)
+    _, n, model, padded, prepare_t = prepare_batch(
+        model, cond, options.preparation(window, separatrices=False), tdt)
     certified = _certify.program(model, padded, prepare_t)
     eq = first(certified.equilibria, n)
     cert, conds = first(certified.certificates, n), first(padded, n)
-    certifying = cast_floats(options.passes()[1], tdt)
-    raw, _, _ = run_jobs(model, conds, cert, certifying, states=xs, scale=options.extend)
+    raw, _, _ = run_jobs(model, conds, cert, options.passes()[1], states=xs, window=window,
+                         max_jobs=options.label.max_jobs, scale=options.label.extend)
     inside = window.contains(xs[:, 0], xs[:, 1])
     has_stable = jnp.any(eq.valid & (eq.kind == int(EquilibriumKind.STABLE)), axis=-1)
     out = jnp.where(raw == int(Outcome.UNDECIDED), int(Label.UNDECIDED),

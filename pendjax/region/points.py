@@ -141,19 +141,20 @@ def _write(grid: LabelGrid, points, count, labels, notes, how):
                      how=put(grid.how, jnp.asarray(how, jnp.int8))), changed
 
 
-def integrate(model, cond, cert, grid: LabelGrid, points, count: int, geometry, options, *,
-              how: How, scale=1):
-    """Integrate the first `count` listed `points` (a host integer) with `options` ("float32"
-    or "float64" precision), horizon × `scale`, and write them into `grid` as `how`, in queue
-    calls of `options.point_jobs` points (every call of every pass has the same shapes).
+def integrate(model, cond, cert, grid: LabelGrid, points, count: int, geometry, work, label, *,
+              how: How):
+    """Integrate the first `count` listed `points` (a host integer) by the queue pass `work`
+    (`QueuePass`), horizon × `label.extend`, and write them into `grid` as `how`, in queue calls
+    of `label.point_jobs` points (`LabelOptions`; every call of every pass has the same shapes).
 
     Returns (the new `LabelGrid`, the number of labels that changed: a device scalar)."""
-    size = options.point_jobs
+    size = label.point_jobs
     changed = jnp.zeros((), jnp.int32)
     for start in range(0, count, size):
         n = min(size, count - start)
         chunk = _slice(points, jnp.int32(start), size)
-        labels, notes, _ = run_points(model, cond, cert, chunk, n, geometry, options, scale=scale)
+        labels, notes, _ = run_points(model, cond, cert, chunk, n, geometry, work,
+                                      scale=label.extend)
         grid, c = _write(grid, chunk, jnp.int32(n), labels, notes, int(how))
         changed = changed + c
     return grid, changed

@@ -1,8 +1,9 @@
 """Everything one condition needs before its grid is integrated, in one kernel.
 
-`prepare_one(model, cond, options)` finds the equilibria over the escape box, continues the primary
-equilibrium from δ = 0, certifies a Lyapunov neighbourhood of each stable equilibrium with the
-integration horizon, and (methods "separatrix" and "both") traces the saddles' stable manifolds.
+`prepare_one(model, cond, options)` (`options` a `Preparation`) finds the equilibria over the
+escape box, continues the primary equilibrium from δ = 0, certifies a Lyapunov neighbourhood of
+each stable equilibrium with the integration horizon, and (methods "separatrix" and "both")
+traces the saddles' stable manifolds.
 `stable_region` runs it for a whole batch as one compiled program.
 """
 
@@ -15,8 +16,8 @@ import jax.numpy as jnp
 from ..conventions import NO_SLOT, EquilibriumKind
 from ..critical import primary_one
 from ..equilibrium import Equilibria, equilibria_one
-from ..grid import StateGrid
-from ..options import ContinuationOptions, RegionOptions
+from ..grid import Window
+from ..options import ContinuationOptions, Preparation
 from .certificates import Certificates, certificates_one
 from .separatrix import Separatrix, separatrices_one
 
@@ -43,29 +44,29 @@ class Prepared(eqx.Module):
     separatrix: Separatrix | None
 
 
-def primary_slot(eq: Equilibria, point, exists, grid: StateGrid, tol: float = 1e-4):
-    """Slot of the stable equilibrium nearest to `point` (window-scaled distance < `tol`), or
+def primary_slot(eq: Equilibria, point, exists, window: Window, tol: float = 1e-4):
+    """Slot of the stable equilibrium nearest to `point` (`window`-scaled distance < `tol`), or
     `NO_SLOT`."""
-    W = jnp.asarray(grid.widths, eq.points.dtype)
+    W = jnp.asarray(window.widths, eq.points.dtype)
     d = jnp.sqrt(jnp.sum(((eq.points - point[..., None, :]) / W) ** 2, axis=-1))
     d = jnp.where(eq.valid & (eq.kind == int(EquilibriumKind.STABLE)), d, jnp.inf)
     k = jnp.argmin(d, axis=-1)
     return jnp.where(exists & (jnp.min(d, axis=-1) < tol), k, NO_SLOT).astype(jnp.int32)
 
 
-def certify_one(model, cond, options: RegionOptions) -> Certified:
+def certify_one(model, cond, options: Preparation) -> Certified:
     """Equilibria (over the escape box) and certificates of one condition."""
     eq = equilibria_one(model, cond, options.equilibrium_options())
     return Certified(equilibria=eq, certificates=certificates_one(model, cond, eq, options))
 
 
-def prepare_one(model, cond, options: RegionOptions) -> Prepared:
-    """Equilibria, primary slot, certificates and (unless method "grid") separatrices of one
-    condition."""
+def prepare_one(model, cond, options: Preparation) -> Prepared:
+    """Equilibria, primary slot, certificates and (where `options.separatrices`) separatrices of
+    one condition."""
     certified = certify_one(model, cond, options)
     eq = certified.equilibria
-    primary = primary_one(model, cond, ContinuationOptions(window=options.grid.window))
-    sep = None if options.method == "grid" else separatrices_one(model, cond, options, eq)
+    primary = primary_one(model, cond, ContinuationOptions(window=options.window))
+    sep = separatrices_one(model, cond, options, eq) if options.separatrices else None
     return Prepared(equilibria=eq,
-                    primary=primary_slot(eq, primary.point, primary.exists, options.grid),
+                    primary=primary_slot(eq, primary.point, primary.exists, options.window),
                     certificates=certified.certificates, separatrix=sep)

@@ -32,8 +32,8 @@ from jax.sharding import PartitionSpec as P
 from .._batch import bucket, cast_floats, pad_batch
 from ..conventions import Outcome, UndecidedReason
 from ..fastmath import MathOps
-from ..grid import Window, escape_box
-from ..options import RegionOptions
+from ..grid import StateGrid, Window, escape_box
+from ..options import QueuePass
 from ..params import Condition
 from ..tracestore import StoredProgram
 from .certificates import Certificates
@@ -41,7 +41,7 @@ from .integrate import rk4_step
 
 _DIVERGED, _UNDECIDED = int(Outcome.DIVERGED), int(Outcome.UNDECIDED)
 MARGINAL = 1
-"""Note of a decided job that was decided within `RegionOptions.margin` of a threshold."""
+"""Note of a decided job that was decided within `QueueOptions.margin` of a threshold."""
 NEAR = 0.1
 """Window-scaled distance from a saddle or a stable equilibrium within which an UNDECIDED job is
 said to have stopped near it (`UndecidedReason.SADDLE`, `SLOW`)."""
@@ -52,10 +52,9 @@ def table_dtype():
     return jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
 
 
-def integration_dtype(options: RegionOptions):
-    """Dtype of a queue pass for `options.precision` "float32" or "float64" (float64 needs x64;
-    "mixed" names two passes, see `RegionOptions.passes`)."""
-    return jnp.float32 if options.precision == "float32" else table_dtype()
+def integration_dtype(work: QueuePass):
+    """Dtype of a queue pass of precision "float32" or "float64" (float64 needs x64)."""
+    return jnp.float32 if work.precision == "float32" else table_dtype()
 
 
 def grid_point(p, nr, origin, spacing, dtype):
@@ -312,13 +311,14 @@ def _device_share(n_jobs, dev, n_devices, n_local):
     return jnp.clip((n_jobs - dev + n_devices - 1) // n_devices, 0, n_local)
 
 
-def _chunk_program(model, cond, cert, source, n_jobs, scale, options: RegionOptions, *,
+def _chunk_program(model, cond, cert, source, n_jobs, scale, work: QueuePass, *,
                    n_total: int, n_devices: int):
     """(labels, notes, state-steps, iterations) of jobs 0..n_jobs−1 of `source` (n_jobs traced,
-    ≤ `n_total` static), the horizon `scale` times each condition's."""
-    dtype = integration_dtype(options)
+    ≤ `n_total` static), the horizon `scale` times each condition's, by the pass `work`."""
+    dtype = integration_dtype(work)
     model, cond, cert, source = cast_floats((model, cond, cert, source), dtype)
-    box = jax.tree.map(lambda v: jnp.asarray(v, dtype), escape_box(source.window, options.escape, xp=jnp))
+    box = jax.tree.map(lambda v: jnp.asarray(v, dtype), escape_box(source.window, work.escape, xp=jnp))
+    queue = work.queue
     n_local = -(-n_total // n_devices)
 
     def kernel(dev, model, cond, cert, source, n_jobs, scale, box):
@@ -328,9 +328,8 @@ def _chunk_program(model, cond, cert, source, n_jobs, scale, options: RegionOpti
 
         return run_queue(model, cond, cert, take, _device_share(n_jobs, dev, n_devices, n_local),
                          n_local, box=box, widths=source.window.widths, scale=scale,
-                         margin=options.margin, math=options.integration_math,
-                         lanes=options.lanes, group=options.group,
-                         steps_per_iter=options.steps_per_iter)
+                         margin=queue.margin, math=work.math, lanes=queue.lanes,
+                         group=queue.group, steps_per_iter=queue.steps_per_iter)
 
     labels, notes, work, iters = _sharded(kernel, n_devices)(model, cond, cert, source, n_jobs,
                                                              scale, box)
@@ -358,19 +357,20 @@ def _stats(parts):
     return QueueStats(state_steps=work, iterations=iters)
 
 
-def run_jobs(model, cond: Condition, cert: Certificates, options: RegionOptions, *, states=None,
-             scale=1):
-    """Labels and notes of all jobs of a flat batch of B conditions, in chunks.
+def run_jobs(model, cond: Condition, cert: Certificates, work: QueuePass, *, max_jobs: int,
+             grid: StateGrid | None = None, states=None, window: Window | None = None, scale=1):
+    """Labels and notes of all jobs of a flat batch of B conditions by the queue pass `work`
+    (`RegionOptions.passes`), in chunks.
 
-    Without `states`: the grid points of `options.grid` (brute force), (B, nβ, nr) each, in chunks
-    of ≤ `options.max_jobs` points. With `states` (B, 2): state b under condition b, (B,) each.
-    `cert` are the batch's `Certificates`, `scale` multiplies every horizon, `options.precision`
-    is "float32" or "float64". Every chunk has the same shapes (conditions padded to a power of
-    two, or to the chunk size), so one compiled program serves all chunks and all batches of
-    similar size. Nothing is copied to the host. Returns (labels, notes, `QueueStats`).
+    With `grid`: every point of the `StateGrid` (brute force), (B, nβ, nr) each, in chunks of
+    ≤ `max_jobs` points (`LabelOptions.max_jobs`). With `states` (B, 2) and the `Window` whose
+    escape box they diverge from: state b under condition b, (B,) each. `cert` are the batch's
+    `Certificates`, `scale` multiplies every horizon. Every chunk has the same shapes (conditions
+    padded to a power of two, or to the chunk size), so one compiled program serves all chunks and
+    all batches of similar size. Nothing is copied to the host. Returns (labels, notes,
+    `QueueStats`).
     """
     n_total = int(cond.vx.shape[0])
-    grid = options.grid
     if states is None:
         shape = grid.shape
         n_points = shape[0] * shape[1]
@@ -378,9 +378,8 @@ def run_jobs(model, cond: Condition, cert: Certificates, options: RegionOptions,
         source = GridSource(shape=shape, origin=(b0, r0), spacing=grid.spacing, window=grid.window)
     else:
         n_points = 1
-        source = StateSource(states=states, window=grid.window)
-    per_chunk = max(1, min(bucket(n_total), options.max_jobs // n_points))
-    options = options.for_queue()
+        source = StateSource(states=states, window=window)
+    per_chunk = max(1, min(bucket(n_total), max_jobs // n_points))
     n_devices = jax.local_device_count()
     labels, notes, parts = [], [], []
     for start in range(0, n_total, per_chunk):
@@ -391,7 +390,7 @@ def run_jobs(model, cond: Condition, cert: Certificates, options: RegionOptions,
         src = source if states is None else eqx.tree_at(
             lambda s: s.states, source, pad_batch(states[part], per_chunk))
         lab, note, w, it = _chunk(model, c, ce, src, jnp.int32(size),
-                                  jnp.int32(scale), options, n_total=per_chunk * n_points,
+                                  jnp.int32(scale), work, n_total=per_chunk * n_points,
                                   n_devices=n_devices)
         labels.append(lab[:size])
         notes.append(note[:size])
@@ -402,23 +401,22 @@ def run_jobs(model, cond: Condition, cert: Certificates, options: RegionOptions,
 
 
 def run_points(model, cond: Condition, cert: Certificates, points, n_points: int, geometry,
-               options: RegionOptions, *, scale=1):
-    """Labels and notes of the first `n_points` (a host integer, ≤ `options.point_jobs`) listed
-    grid points `points` ((`options.point_jobs`,) int32 flat indices c·nβ·nr + i·nr + j into the
-    batch's grids), one queue call.
+               work: QueuePass, *, scale=1):
+    """Labels and notes of the first `n_points` (a host integer, ≤ P) listed grid points `points`
+    ((P,) int32 flat indices c·nβ·nr + i·nr + j into the batch's grids), one queue call of the
+    pass `work`.
 
     `geometry` = (origin, spacing, nr, npts, window) of the grid (`points_geometry`). The
-    compiled queue depends on none of the grid's sizes, so it serves every level of the
-    refinement and the re-checks. Returns (labels, notes — entries past `n_points` are UNDECIDED
-    and 0 —, `QueueStats`).
+    compiled queue depends on none of the grid's sizes, only on P, so it serves every level of
+    the refinement and the re-checks. Returns (labels, notes — entries past `n_points` are
+    UNDECIDED and 0 —, `QueueStats`).
     """
-    options = options.for_queue()
     n_devices = jax.local_device_count()
     origin, spacing, nr, npts, window = geometry
     src = PointSource(points=_replicated(points, n_devices), origin=origin, spacing=spacing,
                       nr=nr, npts=npts, window=window)
     lab, note, w, it = _chunk(model, cond, cert, src, jnp.int32(n_points), jnp.int32(scale),
-                              options, n_total=options.point_jobs, n_devices=n_devices)
+                              work, n_total=int(points.shape[0]), n_devices=n_devices)
     return lab, note, QueueStats(state_steps=w, iterations=it)
 
 

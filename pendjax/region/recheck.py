@@ -16,7 +16,7 @@ functions when
   certified level, just past the escape box's edge, or in the last two checks before the
   horizon), where float64 could decide a check later or differently.
 
-- it is UNDECIDED (after the extended horizon, `RegionOptions.extend`): the point the user
+- it is UNDECIDED (after the extended horizon, `LabelOptions.extend`): the point the user
   would learn nothing about gets the float64 path before it is reported.
 
 Filled labels of the refinement (`How.FILLED`) near a label change or UNDECIDED are integrated

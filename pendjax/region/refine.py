@@ -25,12 +25,12 @@ islands, and those hold what makes them: the basin of a stable equilibrium conta
 equilibrium (a seed); trajectories that leave the escape box run out of any island to the
 window's edge, so a DIVERGED island cannot exist; an UNDECIDED island sits at a saddle or an
 unstable equilibrium (seeds). Features connected only through a neck thinner than one grid cell
-are where this argument stops (they are not features of the grid either); `RegionOptions.guard`
+are where this argument stops (they are not features of the grid either); `LabelOptions.guard`
 and the labeller's re-checks integrate every filled point near a label change.
 
 Cost: a boundary crossing ℓ grid cells opens about ℓ/s cells of level s, each costing 2s points,
 so every level costs O(ℓ) and the whole descent O(ℓ log S) plus the first level's lines,
-O(n²/S): with S ∝ n (`RegionOptions.coarse` cells per axis at the first level) the time grows
+O(n²/S): with S ∝ n (`LabelOptions.coarse` cells per axis at the first level) the time grows
 with n, not n². The levels loop on the host, with one sync per level (the number of points to
 integrate, which sets the number of queue calls).
 """
@@ -210,16 +210,15 @@ def _assemble(grid: LabelGrid, closed, fills, *, levels, shape):
                      how=jnp.where(todo, int(How.FILLED), grid.how).astype(jnp.int8))
 
 
-def descend(model, cond, cert, grid: LabelGrid, seeds, geometry, options, *, shape, how: How,
-            scale=1):
-    """The coarse-to-fine descent over `grid` (a batch's `LabelGrid`), integrating with
-    `options` (the working pass) up to `scale` times each horizon and writing `how`. Points
-    already integrated are kept and not integrated again, so a second descent after labels
-    changed only splits the cells that changed. Returns the `LabelGrid`, every point labelled."""
-    levels = strides(shape, options.coarse)
+def descend(model, cond, cert, grid: LabelGrid, seeds, geometry, work, label, *, shape, how: How):
+    """The coarse-to-fine descent over `grid` (a batch's `LabelGrid`), integrating by the queue
+    pass `work` (the working pass) with the `LabelOptions` `label` (first stride from
+    `label.coarse`, horizon × `label.extend`) and writing `how`. Points already integrated are
+    kept and not integrated again, so a second descent after labels changed only splits the
+    cells that changed. Returns the `LabelGrid`, every point labelled."""
+    levels = strides(shape, label.coarse)
     pts, n = _frame(grid.how, s=levels[0] if levels else 1, shape=shape)
-    grid, _ = integrate(model, cond, cert, grid, pts, int(n), geometry, options, how=how,
-                        scale=scale)
+    grid, _ = integrate(model, cond, cert, grid, pts, int(n), geometry, work, label, how=how)
     if not levels:
         return grid
     closed, fills = [], []
@@ -229,8 +228,7 @@ def descend(model, cond, cert, grid: LabelGrid, seeds, geometry, options, *, sha
         shut, open_, fill, pts, n, n_open = _level(grid.labels, grid.how, parent, seeds, s=s,
                                                    shape=shape, cap=cap)
         n, n_open = (int(v) for v in jax.device_get((n, n_open)))
-        grid, _ = integrate(model, cond, cert, grid, pts, n, geometry, options, how=how,
-                            scale=scale)
+        grid, _ = integrate(model, cond, cert, grid, pts, n, geometry, work, label, how=how)
         closed.append(shut)
         fills.append(fill)
         if n_open == 0 or s == 2:

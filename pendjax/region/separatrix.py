@@ -24,7 +24,7 @@ from .._linalg import stable_direction
 from ..conventions import NO_SLOT, EquilibriumKind
 from ..equilibrium import Equilibria, equilibria_one
 from ..grid import StateGrid
-from ..options import RegionOptions, escape_window
+from ..options import Preparation, RegionOptions
 from .integrate import rk4_step
 
 
@@ -48,16 +48,17 @@ class Separatrix(eqx.Module):
     h: float = eqx.field(static=True, default=1.0 / 128)
 
 
-def separatrices_one(model, cond, options: RegionOptions, eq: Equilibria | None = None) -> Separatrix:
-    """The saddles' stable manifolds of one condition across `options.grid`'s window.
+def separatrices_one(model, cond, options: Preparation, eq: Equilibria | None = None) -> Separatrix:
+    """The saddles' stable manifolds of one condition across `options.window`, with
+    `options.prepare.separatrix` (`SeparatrixOptions`), stopped at the escape box.
 
     `eq` are the condition's equilibria (searched over the escape box when None). Differentiable
     in `model` and `cond` (a fixed-step `lax.scan`).
     """
     if eq is None:
         eq = equilibria_one(model, cond, options.equilibrium_options())
-    sep_opts = options.separatrix
-    window, box = options.grid.window, escape_window(options)
+    sep_opts = options.prepare.separatrix
+    window, box = options.window, options.escape_window
     h, steps = sep_opts.h, sep_opts.steps
     dtype = eq.points.dtype
     W = jnp.array(window.widths, dtype)
@@ -110,17 +111,17 @@ def trace_separatrices(model, cond, options: RegionOptions | None = None, *,
     """Stable manifolds of all saddles of `model` at `cond` (one condition or a batch).
 
     **Arguments:**
-    - `options`: `RegionOptions`; its `grid` (the window the curves cross), `escape` and
-      `separatrix` (`SeparatrixOptions`: steps, step length, start offset, saddles) are used.
+    - `options`: `RegionOptions`; its grid's window (the window the curves cross), `escape` and
+      `prepare.separatrix` (`SeparatrixOptions`: steps, step length, start offset, saddles) are
+      used.
     - `grid`: shorthand for `options.grid`.
     - `dtype`: floating dtype of the computation.
 
     **Returns:** a `Separatrix` with leading axes `cond.shape`.
     """
     options = RegionOptions() if options is None else options
-    if grid is not None:
-        options = options.replace(grid=StateGrid.make(grid))
-    return _separatrices(model, cond, options, dtype)
+    window = None if grid is None else StateGrid.make(grid).window
+    return _separatrices(model, cond, options.preparation(window, separatrices=True), dtype)
 
 
 # -- rasterising the curves onto the grid ---------------------------------------------------------

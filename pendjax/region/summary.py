@@ -277,6 +277,6 @@ def area_one(model, cond, options: RegionOptions, stable) -> jax.Array:
     """Stable area (rad·rad/s) of one condition with the stable mask (nβ, nr) held fixed and the
     boundary placed by the separatrix crossings: differentiable in `model` and `cond` (the
     separatrix kernel, then the column summary)."""
-    sep = separatrices_one(model, cond, options)
+    sep = separatrices_one(model, cond, options.preparation(separatrices=True))
     return column_summary(jnp.asarray(stable), column_crossings(sep, options.grid), options.grid)[3]
 
