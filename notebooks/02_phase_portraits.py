@@ -88,8 +88,8 @@ region = {name: jax.tree.map(lambda a, i=i: a[i], regions) for i, name in enumer
 case_cond = {name: pj.Condition(delta=d, vx=VX, slip_f=s, slip_r=s)
              for name, (d, s) in cases.items()}
 for name, reg in region.items():
-    print(f"{name:16s} area {float(reg.area):.4f} rad²/s, grid/separatrix disagreements "
-          f"{int(reg.unexplained)}, undecided points {int(reg.counts[2])}")
+    print(f"{name:16s} area {float(reg.summary.area):.4f} rad²/s, grid/separatrix disagreements "
+          f"{int(reg.summary.unexplained)}, undecided points {int(reg.summary.counts[2])}")
 
 # %% [markdown]
 # ## Fig. 4(a): the phase portrait at δ = 0
@@ -226,10 +226,10 @@ for ax, name in zip(axes, ("δ = 0", "δ = 0, s = 0.1")):
     pj.plot.phase_portrait(model, case_cond[name], ax=ax, grid=grid, region=region[name],
                            degrees=True)
     s = float(case_cond[name].slip_f)
-    ax.set_title(f"s_f = s_r = {s:g}: area {float(region[name].area):.3f} rad²/s")
+    ax.set_title(f"s_f = s_r = {s:g}: area {float(region[name].summary.area):.3f} rad²/s")
 fig.suptitle(f"Fig. 5: δ = 0, v_x = {VX:g} m/s")
 gallery.save_figure(fig, "fig05_slip")
-assert float(region["δ = 0, s = 0.1"].area) < float(region["δ = 0"].area)
+assert float(region["δ = 0, s = 0.1"].summary.area) < float(region["δ = 0"].summary.area)
 
 # %% [markdown]
 # ## β versus β_r

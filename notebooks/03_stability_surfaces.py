@@ -261,7 +261,8 @@ for ax, (name, vals) in zip(axes, compare_values.items()):
     for label, car, style in (("paper's car (tire (8))", paper_car, "o-"), ("load-dependent tire", twin, "s--")):
         cond = (pj.Condition(vx=25.0, slip_f=vals, slip_r=vals) if name == "slip"
                 else pj.Condition(vx=25.0, load_shift=vals))
-        area = np.asarray(pj.stable_region(car, cond, spec.grid, options=spec.numerics.region).area)
+        reg = pj.stable_region(car, cond, spec.grid, options=spec.numerics.region)
+        area = np.asarray(reg.summary.area)
         dc = np.degrees(np.asarray(pj.critical_steering(car, cond)))
         ax.plot(vals, area, style, label=label)
         load_rows += [{"sweep": name, "value": float(v), "tire": label, "area_rad2_s": float(a),

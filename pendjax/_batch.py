@@ -16,6 +16,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from .budget import bucket
 from .params import Condition
 from .tracestore import StoredProgram
 
@@ -67,11 +68,6 @@ def blockwise(fn, tree, size: int):
     blocks = jax.tree.map(lambda a: pad(a).reshape((k, size) + a.shape[1:]), tree)
     out = jax.lax.map(fn, blocks)
     return jax.tree.map(lambda a: a.reshape((k * size,) + a.shape[2:])[:n], out)
-
-
-def bucket(n: int) -> int:
-    """Next power of two ≥ n (so batch sizes share compiled kernels)."""
-    return 1 << max(0, int(n - 1).bit_length())
 
 
 def pad_batch(tree, n: int):

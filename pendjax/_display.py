@@ -2,17 +2,18 @@
 
 numpy only (the numpy-only atlas readers use it). Every function here reads its arguments once
 and does O(size) numpy work at most (no Python loop over a batch), so the repr of a large batch
-stays cheap; values that are JAX tracers (a repr under `jit`) are detected with `is_traced`, and
-the callers then fall back to equinox's structural repr.
+stays cheap; values that are JAX tracers (a repr under `jit`) are detected with
+`_validate.is_traced`, and the callers then fall back to equinox's structural repr.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-import sys
 
 import numpy as np
+
+from ._validate import is_traced
 
 
 def clean(value: float, tiny: float = 1e-12) -> float:
@@ -32,14 +33,6 @@ def batch_header(name: str, shape) -> str:
     """"Name(batch of N conditions, shape S)" for results with leading batch axes."""
     n = int(np.prod(shape, dtype=np.int64))
     return f"{name}(batch of {n} conditions, shape {tuple(shape)})"
-
-
-def is_traced(*values) -> bool:
-    """Whether any of `values` (or their pytree leaves) is a JAX tracer (without importing JAX)."""
-    jax = sys.modules.get("jax")
-    if jax is None:
-        return False
-    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(values))
 
 
 def number(value, unit: str = "", fmt: str = "+.4g") -> str:
@@ -130,7 +123,7 @@ def region(r) -> str:
         n = exists.size
         parts = [f"a stable equilibrium at {int(exists.sum())} of {n}"]
         if labelled:
-            area, counts = np.asarray(r.area), np.asarray(r.counts)
+            area, counts = np.asarray(r.summary.area), np.asarray(r.summary.counts)
             parts.insert(0, f"area {span(area, AREA_UNITS)}")
             und = counts[..., 2]
             parts.append(f"undecided {span(und)} grid points per condition ({int(und.sum())} in all)")
@@ -140,8 +133,8 @@ def region(r) -> str:
     lines = [f"Region(one condition; {_grid_text(r.grid)})"]
     if labelled:
         n_points = r.grid.size
-        stable, diverged, undecided = (int(v) for v in np.asarray(r.counts))
-        area = float(r.area)
+        stable, diverged, undecided = (int(v) for v in np.asarray(r.summary.counts))
+        area = float(r.summary.area)
         lines.append(f"  stable: {stable} of {n_points} grid points ({percent(stable, n_points)}), "
                      f"area {number(area, AREA_UNITS, '.4g')} ({percent(area, r.grid.area)} of the "
                      "window)")
@@ -153,9 +146,9 @@ def region(r) -> str:
     lines.append(f"  equilibria: {_kinds_text(eq.kind, eq.valid)}{prim}")
     lines += [f"    {'*' if e.slot == primary else ' '} slot {e.slot}: {e}" for e in found]
     if labelled:
-        lo, hi = np.asarray(r.r_lo), np.asarray(r.r_hi)
+        lo, hi = np.asarray(r.summary.r_lo), np.asarray(r.summary.r_hi)
         has = np.isfinite(lo)
-        count = np.asarray(r.n_intervals)
+        count = np.asarray(r.summary.n_intervals)
         several = int((count > 1).sum())
         text = f"  columns: {int(has.sum())} of {has.size} hold stable points"
         text += (f", {several} of them several stable intervals (up to {int(count.max())})"
@@ -170,8 +163,9 @@ def region(r) -> str:
         traced = slot != NO_SLOT
         line = (f"  separatrix: {int(traced.sum())} saddle(s) traced, "
                 f"{int(complete[traced].sum())} of {2 * int(traced.sum())} branches complete")
-        if r.unexplained is not None:
-            line += f"; grid and separatrix disagree (by more than a cell) in {int(r.unexplained)} cells"
+        if labelled and r.summary.unexplained is not None:
+            line += ("; grid and separatrix disagree (by more than a cell) in "
+                     f"{int(r.summary.unexplained)} cells")
         lines.append(line)
     return "\n".join(lines)
 

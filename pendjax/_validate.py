@@ -71,9 +71,12 @@ bounds (`check_physical`); the forward speed's range is `conventions.VX`. Units 
 _NOT_NUMBERS = (str, bytes, bool, np.bool_)
 
 
-def is_tracer(value) -> bool:
+def is_traced(*values) -> bool:
+    """Whether any of `values`, or a leaf of their pytrees, is a JAX tracer (a value inside `jit`,
+    `vmap` or `grad`). The one test of the package; JAX is looked up, never imported."""
     jax = sys.modules.get("jax")
-    return jax is not None and isinstance(value, jax.core.Tracer)
+    return jax is not None and any(isinstance(leaf, jax.core.Tracer)
+                                   for leaf in jax.tree.leaves(values))
 
 
 def real(value, where: str = "value"):
@@ -83,7 +86,7 @@ def real(value, where: str = "value"):
     (strings, bytes, booleans, complex numbers, None, objects); a tracer of a non-real dtype
     too. Non-finite values pass (see `check`).
     """
-    if is_tracer(value):
+    if is_traced(value):
         if np.dtype(value.dtype).kind not in "iuf":
             raise TypeError(f"{where} must be real numbers, got a traced array of dtype {value.dtype}")
         return None

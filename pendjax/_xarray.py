@@ -187,6 +187,7 @@ def region_dataset(region, cond=None, decode: bool = True):
     eq_kind, kind_attrs = coded(kind, EquilibriumKind, decode)
     data = {
         "exists": (batch, *mask(exists, decode)),
+    summary = region.summary
         "primary": (batch, np.asarray(region.primary).astype(np.int8),
                     {"flag_values": np.array([NO_SLOT], "i1"), "flag_meanings": "none"}),
         "eq_beta_r": ((*batch, "slot"), points[..., 0], {}),
@@ -197,8 +198,8 @@ def region_dataset(region, cond=None, decode: bool = True):
     }
     if region.labels is not None:
         labels = np.asarray(region.labels).astype(np.int8)
-        counts = np.asarray(region.counts)
-        intervals = np.asarray(region.intervals)
+        counts = np.asarray(summary.counts)
+        intervals = np.asarray(summary.intervals)
         coords["interval"] = (("interval",), np.arange(intervals.shape[-2], dtype="i4"),
                               {"units": "1", "long_name": INDEX_LONG_NAMES["interval"]})
         column, grid = (*batch, "beta_r"), (*batch, "beta_r", "r")
@@ -206,21 +207,21 @@ def region_dataset(region, cond=None, decode: bool = True):
         data.update({
             "label": (grid, label, {"units": "1", "long_name": LABEL_LONG_NAME, **label_attrs}),
             "labels": (grid, labels, slot_flags(slots)),
-            "r_lo": (column, np.asarray(region.r_lo), {}),
-            "r_hi": (column, np.asarray(region.r_hi), {}),
+            "r_lo": (column, np.asarray(summary.r_lo), {}),
+            "r_hi": (column, np.asarray(summary.r_hi), {}),
             "interval_lo": ((*column, "interval"), intervals[..., 0], {}),
             "interval_hi": ((*column, "interval"), intervals[..., 1], {}),
-            "n_intervals": (column, np.asarray(region.n_intervals).astype(np.int16), {}),
+            "n_intervals": (column, np.asarray(summary.n_intervals).astype(np.int16), {}),
             "n_undecided_column": (column, np.sum(labels == int(Outcome.UNDECIDED), axis=-1,
                                                   dtype=np.int16), {}),
-            "multi_interval": (column, *mask(np.asarray(region.multi_interval), decode)),
-            "area": (batch, np.asarray(region.area), {}),
+            "multi_interval": (column, *mask(np.asarray(summary.multi_interval), decode)),
+            "area": (batch, np.asarray(summary.area), {}),
             "n_stable": (batch, counts[..., 0].astype(np.int32), {}),
             "n_diverged": (batch, counts[..., 1].astype(np.int32), {}),
             "n_undecided": (batch, counts[..., 2].astype(np.int32), {}),
         })
-    if region.unexplained is not None:
-        data["unexplained"] = (batch, np.asarray(region.unexplained).astype(np.int32),
+    if summary is not None and summary.unexplained is not None:
+        data["unexplained"] = (batch, np.asarray(summary.unexplained).astype(np.int32),
                                {"units": "1", "long_name": "cells where grid labels and separatrix "
                                 "disagree by more than one cell"})
     variables = {}

@@ -147,8 +147,9 @@ def override(memory: float | None = MEMORY_LIMIT, jobs: float | None = JOB_LIMIT
         _override.pop()
 
 
-def _bucket(n: int) -> int:
-    """The batch size the engine pads `n` conditions to: the next power of two."""
+def bucket(n: int) -> int:
+    """Next power of two ≥ n: the batch size `n` conditions are padded to (`pendjax._batch`), so
+    batches of similar size share compiled programs."""
     return 1 << max(0, int(n - 1).bit_length())
 
 
@@ -159,7 +160,7 @@ def _bytes(x: float) -> str:
 def _region_memory(n: int, options) -> tuple[int, int]:
     """(peak bytes, largest work-queue chunk in jobs) of `stable_region` over `n` conditions."""
     nb, nr = options.grid.shape
-    points, batch = nb * nr, _bucket(n)
+    points, batch = nb * nr, bucket(n)
     columns = nb * (2 * options.max_intervals + 8)
     memory = (BASE_BYTES + batch * points * POINT_BYTES
               + min(batch, SUMMARY_BATCH) * points * SUMMARY_BYTES

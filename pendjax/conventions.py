@@ -104,6 +104,11 @@ def load_shift_limits(lf, lr):
     return -lf / length, lr / length
 
 
+def load_shift_allowed(lo: float, hi: float) -> str:
+    """The words of an error for a load shift outside (`lo`, `hi`) (`load_shift_limits`)."""
+    return f"in ({lo:.4g}, {hi:.4g}) for this vehicle (it may not unload an axle completely)"
+
+
 # -- codes -----------------------------------------------------------------------------------------
 
 NO_SLOT = -4

@@ -24,6 +24,7 @@ import numpy as np
 from . import _display
 from ._batch import batched
 from ._linalg import implicit_root, newton, solve_small, tolerance, trace_det, value_and_jacobian
+from ._validate import is_traced
 from .conventions import ContinuationEvent
 from .dynamics import AbstractModel
 from .options import ContinuationOptions
@@ -49,7 +50,7 @@ class CriticalSteering(eqx.Module):
     delta_end: jax.Array
 
     def __repr__(self) -> str:
-        if any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves(self)):
+        if is_traced(self):
             return eqx.tree_pformat(self)
         shape = np.shape(self.delta_c)
         if shape:

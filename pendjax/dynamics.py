@@ -14,7 +14,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .conventions import load_shift_limits
+from .conventions import load_shift_allowed, load_shift_limits
 from ._validate import check, concrete
 from .fastmath import EXACT, MathOps
 from .params import G, Condition, Vehicle
@@ -81,8 +81,7 @@ class RearSlipModel(AbstractModel):
         if lo is None or hi is None:
             return
         check("Condition", "load_shift", cond.load_shift, lambda a: (a > lo) & (a < hi),
-              f"in ({float(lo.min()):.4g}, {float(hi.max()):.4g}) for this vehicle "
-              "(it may not unload an axle completely)")
+              load_shift_allowed(float(lo.min()), float(hi.max())))
 
     def forces(self, x, cond: Condition, math: MathOps = EXACT):
         """Slip angles and axle forces at state x = (β_r, r): (α_f, α_r, F_xf, F_yf, F_xr, F_yr)."""

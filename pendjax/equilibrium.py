@@ -23,6 +23,7 @@ from . import _display
 from ._batch import batched
 from ._linalg import eig2, implicit_root, kind_of, tolerance, value_and_jacobian
 from ._types import Eigenvalues, Kinds, Mask, Points
+from ._validate import is_traced
 from .conventions import EquilibriumKind
 from .dynamics import AbstractModel
 from .options import EquilibriumOptions
@@ -58,7 +59,7 @@ class Equilibria(eqx.Module):
         return jax.tree.map(lambda a: a[index], self)
 
     def __repr__(self) -> str:
-        if any(isinstance(a, jax.core.Tracer) for a in jax.tree.leaves(self)):
+        if is_traced(self):
             return eqx.tree_pformat(self)
         shape = np.shape(self.valid)[:-1]
         if shape:

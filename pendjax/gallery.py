@@ -17,7 +17,8 @@ from __future__ import annotations
 import csv
 import os
 import pathlib
-import tempfile
+
+from ._figure import atomic_write, write_figure
 
 SIZES = ("full", "reduced")
 SIZE_VARIABLE = "PENDJAX_SIZE"
@@ -44,28 +45,6 @@ def figure_dir() -> pathlib.Path:
     return path
 
 
-def _atomic(path: pathlib.Path, write) -> pathlib.Path:
-    """Call `write(tmp_path)` on a temporary file beside `path`, then rename it over `path`."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make the figures private
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    return path
-
-
-def write_figure(fig, path, *, dpi: int = 130) -> pathlib.Path:
-    """Write `fig` as a PNG at `path` (never a partial file); return the path."""
-    return _atomic(pathlib.Path(path),
-                   lambda tmp: fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png"))
-
-
 def write_table(rows: list[dict], path) -> pathlib.Path:
     """Write dict rows (same keys) as a CSV file at `path` (never a partial file); return the path."""
     path = pathlib.Path(path)
@@ -78,7 +57,7 @@ def write_table(rows: list[dict], path) -> pathlib.Path:
             writer.writeheader()
             writer.writerows(rows)
 
-    return _atomic(path, write)
+    return atomic_write(path, write)
 
 
 def save_figure(fig, name: str, *, dpi: int = 130) -> pathlib.Path:
@@ -129,5 +108,5 @@ def execute_notebook(path, *, size: str = "full", figures, executed=None, timeou
     if executed is not None:
         out = pathlib.Path(executed)
         out.mkdir(parents=True, exist_ok=True)
-        _atomic(out / path.name, lambda tmp: nbformat.write(nb, tmp))
+        atomic_write(out / path.name, lambda tmp: nbformat.write(nb, tmp))
     return nb

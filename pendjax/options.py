@@ -21,7 +21,7 @@ import math as _math
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._validate import is_tracer, check
+from ._validate import check, is_traced
 from .fastmath import EXACT, FAST, MathOps
 from .grid import StateGrid, Window, escape_box
 
@@ -49,7 +49,7 @@ def _count(owner, name, value, minimum=1):
 def _concrete(*values) -> bool:
     """True unless a value is traced (validation is skipped for traced fields; a string or a
     boolean is concrete, so the checks refuse it)."""
-    return not any(is_tracer(v) for v in values)
+    return not is_traced(*values)
 
 
 class EquilibriumOptions(eqx.Module):

@@ -45,6 +45,8 @@ import numpy as np
 from jax import export as jax_export  # a submodule `import jax` alone loads only in newer JAX
 from jax.sharding import PartitionSpec as P
 
+from ._validate import is_traced
+
 _store: pathlib.Path | None = None
 _signing_key: bytes | None = None  # the key of `key_path()`, read when a store is enabled
 _programs: weakref.WeakSet = weakref.WeakSet()  # every StoredProgram, for `enable`
@@ -286,7 +288,7 @@ class StoredProgram:
         if _store is None:
             return self.jitted(*args, **static)
         leaves, tree = jax.tree_util.tree_flatten(args)
-        if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
+        if is_traced(leaves):
             return self.jitted(*args, **static)
         avals = tuple(_aval(leaf) for leaf in leaves)
         static = tuple(sorted(static.items()))

@@ -109,8 +109,8 @@ def sizes(model, ns, a_max):
     for n in ns:
         row = {"n": n, "points": n * n}
         tb, b, lb = region(model, cond, n, DEFAULT, warm=True)
-        row.update(b_s=tb, b_pts_per_s=n * n / tb, b_load=lb, b_integrated=int(b.integrated),
-                   b_certified=int(b.certified), b_undecided=int(b.counts[2]))
+        row.update(b_s=tb, b_pts_per_s=n * n / tb, b_load=lb, b_integrated=int(b.stats.integrated),
+                   b_certified=int(b.stats.certified), b_undecided=int(b.summary.counts[2]))
         tc, c, lc = region(model, cond, n, FAST, warm=True)
         row.update(c_s=tc, c_pts_per_s=n * n / tc, c_load=lc, b_speedup_vs_c=tc / tb)
         if n <= a_max:
@@ -159,7 +159,7 @@ def agree(n_cond: int, n: int):
             for k in ("disagree", "ref_undecided", "ref_undecided_still"):
                 out[k] += c[k]
             out["conditions"] += 1
-            out["multi_interval_conditions"] += int(np.asarray(a.multi_interval).any())
+            out["multi_interval_conditions"] += int(np.asarray(a.summary.multi_interval).any())
             out["t_a_s"] += ta
             out["t_b_s"] += tb
             if c["disagree"]:

@@ -97,14 +97,14 @@ def test_atlas_holds_the_in_memory_stable_region_results(tiny):
             region = pj.stable_region(model, cond, options=spec.numerics.region)
             s = atlas[sweep.name]
             np.testing.assert_array_equal(s.read("labels"), np.asarray(region.labels))
-            for var, want in [("r_lo", region.r_lo), ("r_hi", region.r_hi), ("area", region.area),
+            for var, want in [("r_lo", region.summary.r_lo), ("r_hi", region.summary.r_hi), ("area", region.summary.area),
                               ("eq_beta_r", region.equilibria.points[..., 0]),
                               ("eq_r", region.equilibria.points[..., 1]),
                               ("eq_eig_re", region.equilibria.eigvals.real)]:
                 np.testing.assert_allclose(s.read(var), np.asarray(want), rtol=1e-12, atol=1e-12,
                                            err_msg=var)
             np.testing.assert_array_equal(s.read("eq_kind"), np.asarray(region.equilibria.kind))
-            np.testing.assert_array_equal(s.read("n_undecided"), np.asarray(region.counts[..., 2]))
+            np.testing.assert_array_equal(s.read("n_undecided"), np.asarray(region.summary.counts[..., 2]))
             np.testing.assert_array_equal(s.read("primary"), np.asarray(region.primary))
             stable = np.asarray(region.equilibria.valid & (region.equilibria.kind == pj.STABLE))
             np.testing.assert_array_equal(s.read("exists"), stable.any(-1))

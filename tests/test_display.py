@@ -34,9 +34,9 @@ def test_region_of_one_condition_reads_with_units_and_names(region):
     lines = text.splitlines()
     assert lines[0] == ("Region(one condition; grid β_r 24 × r 24 over [-0.5, +0.5] rad × "
                         "[-1.5, +1.5] rad/s)")
-    stable, diverged, undecided = (int(v) for v in region.counts)
+    stable, diverged, undecided = (int(v) for v in region.summary.counts)
     assert f"stable: {stable} of 576 grid points" in text
-    assert f"area {float(region.area):.4g} rad²/s" in text
+    assert f"area {float(region.summary.area):.4g} rad²/s" in text
     assert f"undecided: {undecided} grid points; diverged: {diverged}" in text
     # equilibria by kind, one line per valid slot only (no NaN padding), the primary marked
     eq = region.equilibria
@@ -80,8 +80,8 @@ def test_reprs_fall_back_to_equinox_under_jit(region):
     @jax.jit
     def f(r):
         seen.append(repr(r))
-        seen.append(repr(Classification(r.primary, r.area)))
-        return r.area
+        seen.append(repr(Classification(r.primary, r.summary.area)))
+        return r.summary.area
 
     f(region)
     assert seen[0].startswith("Region(") and "labels=i8[24,24]" in seen[0]  # structural, no crash

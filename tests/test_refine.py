@@ -64,13 +64,13 @@ def test_labels_equal_float64_brute_force_on_the_test_set(test_set_reference, op
     assert int(cond.vx.shape[0]) >= 50
     out = pj.stable_region(model_a(), cond, options=options)
     np.testing.assert_array_equal(np.asarray(out.labels), np.asarray(ref.labels))
-    np.testing.assert_array_equal(np.asarray(out.counts), np.asarray(ref.counts))
+    np.testing.assert_array_equal(np.asarray(out.summary.counts), np.asarray(ref.summary.counts))
     if options.method == "refine" and options.label.coarse == 2:
         # the descent integrated far less than the grid (the rest was filled)
-        assert np.all(np.asarray(out.integrated) < 0.8 * GRID.size)
+        assert np.all(np.asarray(out.stats.integrated) < 0.8 * GRID.size)
     if options.precision == "mixed":
         # and re-checked in float64 only a part of what it integrated in float32
-        assert np.all(np.asarray(out.certified) < np.asarray(out.integrated))
+        assert np.all(np.asarray(out.stats.certified) < np.asarray(out.stats.integrated))
     # the test set holds what it claims: both sides of the fold, undecided-free labels
     has = np.asarray(ref.stable).any((-2, -1))
     assert has[7:11].all() and not has[11:14].any()
@@ -92,7 +92,7 @@ def test_labels_equal_float64_brute_force_on_other_tires(case):
     out = pj.stable_region(model, cond, options=DEEP)
     np.testing.assert_array_equal(np.asarray(out.labels), np.asarray(ref.labels))
     if case == "multi-interval":
-        assert bool(np.asarray(ref.multi_interval)[0].any())
+        assert bool(np.asarray(ref.summary.multi_interval)[0].any())
 
 
 # -- constructed fields with thin features ----------------------------------------------------------
@@ -160,7 +160,7 @@ def test_one_cell_wide_unstable_tongue_is_found():
     for options in (DEEP, pj.RegionOptions(grid=GRID)):
         out = pj.stable_region(model, cond, options=options.replace(extend=1))
         np.testing.assert_array_equal(np.asarray(out.labels), labels)
-        assert int(out.integrated) < 0.6 * GRID.size
+        assert int(out.stats.integrated) < 0.6 * GRID.size
 
 
 def test_small_stable_island_is_found():
@@ -177,7 +177,7 @@ def test_small_stable_island_is_found():
     assert island.sum() == 9
     out = pj.stable_region(model, cond, options=DEEP.replace(extend=1))
     np.testing.assert_array_equal(np.asarray(out.labels), labels)
-    assert int(out.integrated) < 0.6 * GRID.size
+    assert int(out.stats.integrated) < 0.6 * GRID.size
 
 
 def test_strides_and_lines():

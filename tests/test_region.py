@@ -45,7 +45,7 @@ def test_stable_fractions_match_reference_within_boundary_band(reference_regions
     n = GRID201.size
     length = boundary_length_cells(region.separatrix, GRID201)
     for k, case in enumerate(ref["cases"]):
-        ours = int(region.counts[k, 0]) / n
+        ours = int(region.summary.counts[k, 0]) / n
         # points within one cell of the boundary: ≈ its length in cells, a one-cell-wide band
         tol = length[k] / n
         assert 0 < tol < 0.05
@@ -72,7 +72,7 @@ def test_grid_and_separatrix_agree_within_one_cell(reference_regions):
     bad = unexplained_cells(region.labels, cells)
     # every cell whose corners disagree is crossed by a traced curve or next to one
     assert not bool(jnp.any(bad & ~dilate_cells(cells)))
-    assert np.all(np.asarray(region.unexplained) == 0)
+    assert np.all(np.asarray(region.summary.unexplained) == 0)
     # and most are crossed outright
     mixed = np.asarray(unexplained_cells(region.labels, jnp.zeros_like(cells)))
     assert np.asarray(bad).sum() <= 0.02 * mixed.sum()
@@ -83,13 +83,13 @@ def test_counts_partition_the_grid_and_undecided_are_counted_with_reasons():
     short = pj.RegionOptions(horizon=(1e-3, 0.2, 0.2), extend=1)
     region = pj.stable_region(model_a(), cond, GRID64, fast=True, options=short)
     labels = np.asarray(region.labels)
-    counts = np.asarray(region.counts)
+    counts = np.asarray(region.summary.counts)
     assert np.all(counts.sum(-1) == GRID64.size)
     assert np.all(counts[:, 2] == (labels == pj.UNDECIDED).sum((-2, -1)))
     assert np.all(counts[:, 2] > 0.3 * GRID64.size)        # a 0.2 s horizon decides few points
     assert pj.region.COUNT_ORDER == ("stable", "diverged", "undecided")
     # every undecided point has one reason (tests/test_undecided.py checks which)
-    assert np.all(np.asarray(region.reasons).sum(-1) == counts[:, 2])
+    assert np.all(np.asarray(region.stats.reasons).sum(-1) == counts[:, 2])
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +103,7 @@ def trend_regions():
 
 def test_region_shrinks_with_speed_slip_and_rear_unloading(trend_regions):
     sweeps, region = trend_regions
-    area = np.asarray(region.area).reshape(len(sweeps), -1)
+    area = np.asarray(region.summary.area).reshape(len(sweeps), -1)
     for k, name in enumerate(sweeps):
         assert np.all(np.diff(area[k]) < 0), (name, area[k])
 
@@ -120,16 +120,16 @@ def test_labels_point_symmetric_at_zero_steering(trend_regions):
 
 def test_single_interval_columns_and_surfaces(trend_regions):
     _, region = trend_regions
-    lo, hi = np.asarray(region.r_lo), np.asarray(region.r_hi)
+    lo, hi = np.asarray(region.summary.r_lo), np.asarray(region.summary.r_hi)
     has = np.asarray(region.stable).any(-1)
     assert np.all(np.isnan(lo) == ~has) and np.all(np.isnan(hi) == ~has)
     assert np.all(lo[has] <= hi[has])
-    assert not np.any(np.asarray(region.multi_interval))
+    assert not np.any(np.asarray(region.summary.multi_interval))
     # area from the surfaces equals the reported area (single intervals)
     db = GRID64.spacing[0]
     length = np.where(has, hi - lo, 0.0)
     trap = db * (length.sum(-1) - 0.5 * (length[:, 0] + length[:, -1]))
-    np.testing.assert_allclose(trap, np.asarray(region.area), rtol=1e-9)
+    np.testing.assert_allclose(trap, np.asarray(region.summary.area), rtol=1e-9)
 
 
 def test_area_converges_under_grid_and_step_refinement():
@@ -140,7 +140,7 @@ def test_area_converges_under_grid_and_step_refinement():
                             method="both", fast=True)
     small_dt = pj.stable_region(model, cond, GRID64, method="both", fast=True,
                                 options=pj.RegionOptions(dt=0.02))
-    a0, a1, a2 = (np.asarray(r.area) for r in (coarse, fine, small_dt))
+    a0, a1, a2 = (np.asarray(r.summary.area) for r in (coarse, fine, small_dt))
     # sub-cell area: refining the grid 2× or the step 2.5× changes it by < 0.3 % (cell counting
     # on 64² would be good to ≈ one cell row, 1.5 %)
     assert np.all(np.abs(a1 - a0) / a1 < 3e-3), (a0, a1)

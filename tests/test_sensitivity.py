@@ -166,8 +166,8 @@ def area_sensitivity():
 def test_area_gradients_match_central_differences(area_sensitivity):
     sens = area_sensitivity
     region = AREA.region(model_a(), COND)
-    assert int(region.unexplained) == 0  # grid labels and separatrices agree
-    np.testing.assert_allclose(float(sens.value), float(region.area), rtol=1e-12)
+    assert int(region.summary.unexplained) == 0  # grid labels and separatrices agree
+    np.testing.assert_allclose(float(sens.value), float(region.summary.area), rtol=1e-12)
     # differences of the area with the labels held (the function whose derivative this is)
     fixed = S.AreaWithLabels(AREA.options, region.stable)
     assert_matches_fd(sens, central_differences(fixed, model_a(), COND), rtol=1e-5)

@@ -31,7 +31,7 @@ def test_extended_horizon_decides_what_the_short_one_left_undecided():
     # a decided label is the same at any longer horizon (the integration is the same up to it)
     np.testing.assert_array_equal(lg[decided], s[decided])
     # 64 × 0.5 s decides every point, as the plain horizon (20/λ_slow s) does
-    assert int(np.asarray(long.counts)[:, 2].sum()) == 0
+    assert int(np.asarray(long.summary.counts)[:, 2].sum()) == 0
     np.testing.assert_array_equal(lg, p)
 
 
@@ -71,7 +71,7 @@ def _undecided(kind):
     model = PlaneField(c=jnp.array([b[16], r[16]]), kind=kind)
     opts = pj.RegionOptions(grid=GRID33, precision="float64", extend=1)
     region = pj.stable_region(model, pj.Condition(), options=opts)
-    labels, reasons = np.asarray(region.labels), np.asarray(region.reasons)
+    labels, reasons = np.asarray(region.labels), np.asarray(region.stats.reasons)
     assert reasons.sum() == (labels == pj.UNDECIDED).sum()
     return labels == pj.UNDECIDED, dict(zip(pj.region.REASON_ORDER, reasons.tolist()))
 

@@ -114,12 +114,12 @@ def test_region_to_xarray_matches_the_arrays_and_units():
     np.testing.assert_array_equal(ds.beta_r.values, GRID.axes()[0])
     np.testing.assert_array_equal(ds.r.values, GRID.axes()[1])
     np.testing.assert_array_equal(ds.labels.values, np.asarray(region.labels))
-    for name, field in [("r_lo", region.r_lo), ("r_hi", region.r_hi), ("area", region.area),
-                        ("interval_lo", region.intervals[..., 0]),
+    for name, field in [("r_lo", region.summary.r_lo), ("r_hi", region.summary.r_hi), ("area", region.summary.area),
+                        ("interval_lo", region.summary.intervals[..., 0]),
                         ("eq_beta_r", region.equilibria.points[..., 0]),
                         ("eq_eig_im", region.equilibria.eigvals.imag)]:
         np.testing.assert_array_equal(ds[name].values, np.asarray(field), err_msg=name)
-    np.testing.assert_array_equal(ds.n_undecided.values, np.asarray(region.counts[..., 2]))
+    np.testing.assert_array_equal(ds.n_undecided.values, np.asarray(region.summary.counts[..., 2]))
     np.testing.assert_array_equal(ds.label.values == "STABLE", np.asarray(region.stable))
     kinds = np.asarray(region.equilibria.kind)
     np.testing.assert_array_equal([EquilibriumKind[n] for n in ds.eq_kind.values.ravel()],
@@ -139,7 +139,7 @@ def test_region_to_xarray_matches_the_arrays_and_units():
     one = pj.stable_region(model_a(), pj.Condition(vx=25.0), GRID)
     single = one.to_xarray(pj.Condition(vx=25.0))
     assert single.labels.dims == ("beta_r", "r") and float(single.vx) == 25.0
-    assert int((single.label == "STABLE").sum()) == int(one.counts[0])
+    assert int((single.label == "STABLE").sum()) == int(one.summary.counts[0])
 
 
 def test_region_variables_are_those_of_the_atlas_format():

@@ -155,26 +155,26 @@ def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
 
     # on the host at once: no cross-device program runs beside another chunk in flight
     reg = jax.device_get(stable_region(model, cond, options=spec.numerics.region))
-    eq = reg.equilibria
+    eq, summary = reg.equilibria, reg.summary
     kind = np.asarray(eq.kind, np.int8)
     points, eig = np.asarray(eq.points), np.asarray(eq.eigvals)
-    counts = np.asarray(reg.counts)
+    counts, intervals = np.asarray(summary.counts), np.asarray(summary.intervals)
     stable = np.asarray(eq.valid) & (kind == EquilibriumKind.STABLE)
     return {
         "labels": np.asarray(reg.labels, np.int8),
-        "r_lo": np.asarray(reg.r_lo), "r_hi": np.asarray(reg.r_hi),
-        "interval_lo": np.asarray(reg.intervals)[..., 0], "interval_hi": np.asarray(reg.intervals)[..., 1],
-        "n_intervals": np.asarray(reg.n_intervals, np.int16),
+        "r_lo": np.asarray(summary.r_lo), "r_hi": np.asarray(summary.r_hi),
+        "interval_lo": intervals[..., 0], "interval_hi": intervals[..., 1],
+        "n_intervals": np.asarray(summary.n_intervals, np.int16),
         "n_undecided_column": store.undecided_per_column(reg.labels),
-        "multi_interval": np.asarray(reg.multi_interval, np.int8),
-        "area": np.asarray(reg.area),
+        "multi_interval": np.asarray(summary.multi_interval, np.int8),
+        "area": np.asarray(summary.area),
         "exists": np.any(stable, axis=-1).astype(np.int8),
         "primary": np.asarray(reg.primary, np.int8),
         "n_stable": counts[..., 0], "n_diverged": counts[..., 1], "n_undecided": counts[..., 2],
         "eq_beta_r": points[..., 0], "eq_r": points[..., 1], "eq_kind": kind,
         "eq_eig_re": eig.real, "eq_eig_im": eig.imag,
         # for the build's report (not stored)
-        "integrated": np.asarray(reg.integrated), "reasons": np.asarray(reg.reasons),
+        "integrated": np.asarray(reg.stats.integrated), "reasons": np.asarray(reg.stats.reasons),
     }
 
 

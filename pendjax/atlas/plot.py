@@ -9,9 +9,9 @@ outside the data and one title:
 - "map": r_lo and r_hi as two colour maps over (β_r, p), one shared colour bar.
 - "surface": the paper's pair of 3-D surfaces over (β_r, p) (the top one can hide the bottom one).
 
-`plot_atlas` writes the figures of an atlas file (`pendjax atlas plot`); `save_figure` picks the
-format from the suffix (PNG, PDF, SVG). Axes are labelled with the symbols and SI units of
-`pendjax.conventions.AXES`.
+`plot_atlas` writes the figures of an atlas file (`pendjax atlas plot`) with
+`pendjax._figure.write_figure`, which picks the format from the suffix (PNG, PDF, SVG). Axes are
+labelled with the symbols and SI units of `pendjax.conventions.AXES`.
 """
 
 from __future__ import annotations
@@ -20,14 +20,13 @@ import pathlib
 
 import numpy as np
 
+from .._figure import FORMATS, figure_format, write_figure
 from .._progress import progress_bar
 from ..conventions import AXES, BETA_R, R
 from .errors import AtlasError
 
 STYLES = ("lines", "map", "surface")
 DEFAULT_STYLE = "lines"
-FORMATS = ("png", "pdf", "svg")
-"""The figure formats `save_figure` writes, chosen by the file's suffix."""
 
 TOP, BOTTOM = "r_hi (top surface)", "r_lo (bottom surface)"
 
@@ -150,28 +149,6 @@ def plot_sweep(sweep, *, style: str = DEFAULT_STYLE):
                          param_label=_label(axis, followers), style=style, title=title)
 
 
-def figure_format(path) -> str:
-    """The format ("png", "pdf", "svg") a file name's suffix asks for; a `ValueError` otherwise."""
-    suffix = pathlib.Path(path).suffix.lower().lstrip(".")
-    if suffix not in FORMATS:
-        raise ValueError(f"{path}: the suffix picks the figure format; use "
-                         f"{', '.join('.' + f for f in FORMATS)}")
-    return suffix
-
-
-def save_figure(fig, path, dpi: int = 150) -> pathlib.Path:
-    """Write `fig` to `path` in the format of its suffix (`figure_format`) and close it."""
-    import matplotlib.pyplot as plt
-
-    path = pathlib.Path(path)
-    fmt = figure_format(path)
-    try:
-        fig.savefig(path, format=fmt, dpi=dpi)
-    finally:
-        plt.close(fig)
-    return path
-
-
 def one_axis_sweeps(atlas) -> list[str]:
     """The sweeps of an open `AtlasFile` that vary exactly one axis (the plottable ones)."""
     return [name for name in atlas.sweeps if len(atlas[name].varying) == 1]
@@ -218,7 +195,7 @@ def plot_atlas(path, sweeps=None, *, output=None, fmt: str = "png", style: str =
         with progress_bar(len(names), progress and len(names) > 1, f"plot {path.name}", "fig") as bar:
             for name, target in zip(names, targets):
                 fig = plot_sweep(atlas[name], style=style)
-                written.append(save_figure(fig, target, dpi))
+                written.append(write_figure(fig, target, dpi=dpi, close=True))
                 bar.update(1)
     return written
 

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._validate import is_traced
 from ..conventions import Label
 from . import contents, interp
 from .interp import Assessment, Classification
@@ -127,10 +128,6 @@ def _chunked(fn, args: list):
     return out.reshape(shape)
 
 
-def _traced(*values) -> bool:
-    return any(isinstance(v, jax.core.Tracer) for v in values)
-
-
 def _as_numpy(cond: dict) -> dict:
     """`cond` with its given values as numpy arrays (None kept)."""
     return {k: None if v is None else np.asarray(v) for k, v in cond.items()}
@@ -227,7 +224,7 @@ class Atlas(contents.SweepContents):
         or None under a JAX transformation)."""
         interp.check_arguments(beta_r, r, cond)
         metas = dict(zip(self._index, self.metas))
-        traced = _traced(beta_r, r, *cond.values())
+        traced = is_traced(beta_r, r, *cond.values())
         name, nominal = group or self.group, ()
         if name is None and len(metas) > 1 and traced:
             raise ValueError(f"this atlas has several sweeps ({', '.join(metas)}): pass group= "

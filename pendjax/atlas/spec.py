@@ -538,8 +538,8 @@ def _check_load_shift(model, sweep: Sweep) -> None:
     shift = sweep.values["load_shift"]
     bad = (shift <= lo) | (shift >= hi)
     if np.any(bad):
-        raise SpecError(f"sweep.{sweep.name}.load_shift: must be in ({lo:.4g}, {hi:.4g}) for this "
-                        f"vehicle (it may not unload an axle completely), got {float(shift[bad][0])!r}")
+        raise SpecError(f"sweep.{sweep.name}.load_shift: must be {cv.load_shift_allowed(lo, hi)}, "
+                        f"got {float(shift[bad][0])!r}")
 
 
 def load_spec(path, *, check_model: bool = True) -> AtlasSpec:

@@ -31,7 +31,9 @@ from .separatrix import separatrices_one as separatrices_one
 from .separatrix import trace_separatrices as trace_separatrices
 from .summary import COUNT_ORDER as COUNT_ORDER
 from .summary import REASON_ORDER as REASON_ORDER
+from .summary import LabelStats as LabelStats
 from .summary import Region as Region
+from .summary import RegionSummary as RegionSummary
 from .summary import area_one as area_one
 from .summary import summarise_one as summarise_one
 from .traced import TracedOnce as TracedOnce

@@ -27,6 +27,7 @@ from .._batch import (batched, bucket, cast_floats, first, pad_batch, prepare_ba
                       unflatten_leading)
 from .. import budget
 from .._types import Labels, State
+from .._validate import is_traced
 from ..conventions import EquilibriumKind, Label, Outcome
 from ..grid import StateGrid, Window
 from ..options import RegionOptions
@@ -62,7 +63,7 @@ def _one_at_a_time(fn):
             return fn(*args, **kwargs)
         with _ONE_AT_A_TIME:
             out = fn(*args, **kwargs)
-            if any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(out)):
+            if is_traced(out):
                 return out  # traced inside a caller's jit or grad: nothing ran here
             return jax.block_until_ready(out)
 
@@ -182,21 +183,13 @@ def stable_region(model, cond: Condition, grid: StateGrid | None = None, *,
     shape, n, model, padded, prepare_t = prepare_batch(model, cond, options.preparation(), tdt)
     budget.check(budget.region_estimate(n, options))  # before any compile: too big is refused
     prepared = _prepare.program(model, padded, prepare_t)
-    fields = {}
+    labels = summary = stats = None
     if options.method != "separatrix":
         grid = label_grid(model, padded, prepared, n, options)
         labels, notes, how = (pad_batch(a, bucket(n)) for a in (grid.labels, grid.notes, grid.how))
-        summary, (reasons, integrated, certified) = _summarise(labels, notes, how, prepared,
-                                                               options)
-        fields = dict(labels=labels, stable=summary.stable, r_lo=summary.r_lo, r_hi=summary.r_hi,
-                      intervals=summary.intervals, n_intervals=summary.n_intervals,
-                      multi_interval=summary.multi_interval, area=summary.area,
-                      counts=summary.counts, unexplained=summary.unexplained, reasons=reasons,
-                      integrated=integrated, certified=certified)
-    fields = {k: None for k in ("labels", "stable", "r_lo", "r_hi", "intervals", "n_intervals",
-                                "multi_interval", "area", "counts")} | fields
-    out = Region(equilibria=prepared.equilibria, primary=prepared.primary, grid=options.grid,
-                 separatrix=prepared.separatrix, **fields)
+        summary, stats = _summarise(labels, notes, how, prepared, options)
+    out = Region(labels=labels, equilibria=prepared.equilibria, primary=prepared.primary,
+                 grid=options.grid, summary=summary, stats=stats, separatrix=prepared.separatrix)
     return unflatten_leading(first(out, n), shape)
 
 

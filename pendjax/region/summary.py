@@ -1,9 +1,11 @@
 """Summaries of a labelled grid: the `Region`, its stability surfaces, intervals, area, counts.
 
-`summarise_one(labels, prepared, options)` is the last kernel of `stable_region`: from one
-condition's grid labels (and, where traced, the separatrix crossings of each β_r column, which
-place the boundary inside its cell) it derives the stable mask, r_lo/r_hi, the stable r-intervals
-of each column, the area and the label counts. `area_one` is the differentiable area: the
+A `Region` holds the grid labels, the equilibria and three parts: its `RegionSummary` (what the
+labels say: r_lo/r_hi, intervals, area, counts), its `LabelStats` (how they were reached) and the
+traced `Separatrix`. `summarise_one(labels, prepared, options)` is the last kernel of
+`stable_region`: from one condition's grid labels (and, where traced, the separatrix crossings of
+each β_r column, which place the boundary inside its cell) it derives the `RegionSummary`;
+`label_stats` the `LabelStats`. `area_one` is the differentiable area: the
 separatrix kernel followed by the same column summary, with the stable mask held fixed.
 """
 
@@ -15,6 +17,7 @@ import jax.numpy as jnp
 
 from .._batch import blockwise
 from .._types import Column, GridLabels, Mask, Scalar
+from .._validate import is_traced
 from ..conventions import Outcome, UndecidedReason
 from ..equilibrium import Equilibria
 from ..grid import StateGrid
@@ -25,17 +28,14 @@ from .separatrix import (Separatrix, boundary_cells, column_crossings, dilate_ce
                          separatrices_one, unexplained_cells)
 
 COUNT_ORDER = ("stable", "diverged", "undecided")
-"""Order of `Region.counts`' last axis: points labelled ≥ 0, DIVERGED, UNDECIDED."""
+"""Order of `RegionSummary.counts`' last axis: points labelled ≥ 0, DIVERGED, UNDECIDED."""
 REASON_ORDER = tuple(r.name.lower() for r in UndecidedReason)
-"""Order of `Region.reasons`' last axis: the `UndecidedReason`s (saddle, slow, cycle)."""
+"""Order of `LabelStats.reasons`' last axis: the `UndecidedReason`s (saddle, slow, cycle)."""
 
 
-class Region(eqx.Module):
-    """The stable region of each condition on a `StateGrid` (leading axes: the condition's shape).
+class RegionSummary(eqx.Module):
+    """What the grid labels of a `Region` say about its stable set (leading axes: the batch's).
 
-    - `labels`: (..., nβ, nr) int8: the slot k ≥ 0 (in `equilibria`) of the stable equilibrium the
-      state converges to, or an `Outcome` (DIVERGED, UNDECIDED). Index [i, j] is (β_r[i], r[j]).
-    - `stable`: (..., nβ, nr) bool, `labels >= 0` (the union of the basins).
     - `r_lo`, `r_hi`: (..., nβ) lower and upper boundary of the stable set in each β_r column,
       rad/s (the stability surfaces; the outer envelope where a column holds several intervals):
       the window edge where the stable run reaches it, else the boundary crossing between the last
@@ -48,54 +48,80 @@ class Region(eqx.Module):
     - `area`: (...,) stable area inside the window, rad·rad/s: each column's stable length (with
       the boundary crossings above: sub-cell accurate where the separatrix is available, otherwise
       equivalent to counting cells) integrated over β_r by the trapezoidal rule.
-    - `equilibria`: the `Equilibria` (searched over the escape box, so slots may lie outside the
-      window).
-    - `primary`: (...,) int32 slot of the primary stable equilibrium (the one continued from the
-      δ = 0 origin, `pendjax.critical.primary_equilibrium`), `NO_SLOT` where it does not exist.
     - `counts`: (..., 3) int32 numbers of grid points [stable, DIVERGED, UNDECIDED]
       (`COUNT_ORDER`).
-    - `grid`: the `StateGrid` (static).
-    - `separatrix`: the traced `Separatrix` (methods "separatrix" and "both"), else None.
-    - `unexplained`: (...,) int32 (method "both"): cells whose corner labels differ although no
-      traced curve crosses them nor any of their eight neighbours: disagreements between grid and
-      separatrix by more than one cell (0 when they agree). Disagreements within one cell are
-      expected: near the boundary the grid's fixed-step RK4 may put a point on the other side of
-      a curve passing a fraction of a cell away.
+    - `unexplained`: (...,) int32 (method "both"; else None): cells whose corner labels differ
+      although no traced curve crosses them nor any of their eight neighbours: disagreements
+      between grid and separatrix by more than one cell (0 when they agree). Disagreements within
+      one cell are expected: near the boundary the grid's fixed-step RK4 may put a point on the
+      other side of a curve passing a fraction of a cell away.
+    """
+
+    r_lo: Column
+    r_hi: Column
+    intervals: jax.Array
+    n_intervals: jax.Array
+    multi_interval: Mask
+    area: Scalar
+    counts: jax.Array
+    unexplained: jax.Array | None = None
+
+
+class LabelStats(eqx.Module):
+    """How the grid labels of a `Region` were reached (leading axes: the batch's).
+
     - `reasons`: (..., 3) int32 the UNDECIDED points by `UndecidedReason` (`REASON_ORDER`: near
       a saddle, slow, cycle): why each is still undecided at the extended horizon.
     - `integrated`: (...,) int32 grid points integrated (the rest were filled by the
       refinement); `certified`: (...,) int32 those integrated at the certifying precision
       (under "mixed": the points re-checked in float64).
+    """
 
-    With `method="separatrix"` the label-derived fields (`labels`, `stable`, `r_lo`, `r_hi`,
-    `intervals`, `n_intervals`, `multi_interval`, `area`, `counts`, `reasons`, `integrated`,
-    `certified`) are None.
+    reasons: jax.Array
+    integrated: jax.Array
+    certified: jax.Array
+
+
+class Region(eqx.Module):
+    """The stable region of each condition on a `StateGrid` (leading axes: the condition's shape).
+
+    - `labels`: (..., nβ, nr) int8: the slot k ≥ 0 (in `equilibria`) of the stable equilibrium the
+      state converges to, or an `Outcome` (DIVERGED, UNDECIDED). Index [i, j] is (β_r[i], r[j]).
+    - `equilibria`: the `Equilibria` (searched over the escape box, so slots may lie outside the
+      window).
+    - `primary`: (...,) int32 slot of the primary stable equilibrium (the one continued from the
+      δ = 0 origin, `pendjax.critical.primary_equilibrium`), `NO_SLOT` where it does not exist.
+    - `grid`: the `StateGrid` (static).
+    - `summary`: the `RegionSummary` of the labels: stability surfaces `r_lo`/`r_hi`, stable
+      `intervals`, `area`, label `counts`, and (method "both") the cross-check `unexplained`.
+    - `stats`: the `LabelStats` of the labels: why points are UNDECIDED, how many were integrated
+      and certified.
+    - `separatrix`: the traced `Separatrix` (methods "separatrix" and "both"), else None.
+    - `stable` (a property): (..., nβ, nr) bool, `labels >= 0` (the union of the basins).
+
+    With `method="separatrix"` there are no grid labels: `labels`, `summary`, `stats` (and
+    `stable`) are None.
     """
 
     labels: GridLabels | None
-    stable: Mask | None
-    r_lo: Column | None
-    r_hi: Column | None
-    intervals: jax.Array | None
-    n_intervals: jax.Array | None
-    multi_interval: Mask | None
-    area: Scalar | None
     equilibria: Equilibria
     primary: jax.Array
-    counts: jax.Array | None
     grid: StateGrid = eqx.field(static=True)
+    summary: RegionSummary | None = None
+    stats: LabelStats | None = None
     separatrix: Separatrix | None = None
-    unexplained: jax.Array | None = None
-    reasons: jax.Array | None = None
-    integrated: jax.Array | None = None
-    certified: jax.Array | None = None
+
+    @property
+    def stable(self) -> Mask | None:
+        """(..., nβ, nr) bool: `labels >= 0`, the states in the stable region (None: no labels)."""
+        return None if self.labels is None else self.labels >= 0
 
     def __repr__(self) -> str:
         """One condition: window and grid, stable points and area (units), equilibria by kind,
         the stable intervals of the columns, UNDECIDED counts; a batch: its shape and ranges."""
         from .. import _display
 
-        if _display.is_traced(self):
+        if is_traced(self):
             return eqx.tree_pformat(self)
         return _display.region(self)
 
@@ -110,20 +136,6 @@ class Region(eqx.Module):
         from .._xarray import region_dataset
 
         return region_dataset(self, cond, decode)
-
-
-class Summary(eqx.Module):
-    """The label-derived fields of a `Region` for one condition (see `Region`)."""
-
-    stable: jax.Array
-    r_lo: jax.Array
-    r_hi: jax.Array
-    intervals: jax.Array
-    n_intervals: jax.Array
-    multi_interval: jax.Array
-    area: jax.Array
-    counts: jax.Array
-    unexplained: jax.Array | None
 
 
 # -- summaries of a label grid --------------------------------------------------------------------
@@ -143,7 +155,8 @@ def column_summary(stable, cross, grid: StateGrid):
     """(r_lo, r_hi, multi_interval, area) of stable masks (..., nβ, nr).
 
     `cross` (..., nβ, nr − 1) holds boundary crossings inside each cell interval of a column (NaN:
-    none known, the midpoint is used; (1, nr − 1) for the same in every column), see `Region`.
+    none known, the midpoint is used; (1, nr − 1) for the same in every column); see
+    `RegionSummary`.
     """
     r_lo, r_hi, multi, length = _columns(stable, cross, grid)
     return r_lo, r_hi, multi, column_area(length, grid)
@@ -230,9 +243,9 @@ def by_columns(fn, *grids):
     return blockwise(lambda blocks: fn(*blocks), grids, _COLUMNS)
 
 
-def label_stats(labels, notes, how):
-    """(reasons (3,), integrated, certified) of one condition's label grid (nβ, nr) with the
-    queue's notes and the labeller's `How` codes (see `Region`)."""
+def label_stats(labels, notes, how) -> LabelStats:
+    """The `LabelStats` of one condition's label grid (nβ, nr) with the queue's notes and the
+    labeller's `How` codes."""
 
     def columns(labels, notes, how):
         count = lambda m: jnp.sum(m, axis=-1, dtype=jnp.int32)
@@ -240,11 +253,13 @@ def label_stats(labels, notes, how):
         reasons = jnp.stack([count(undecided & (notes == int(r))) for r in UndecidedReason], axis=-1)
         return reasons, count(how >= int(How.WORKING)), count(how == int(How.CERTIFIED))
 
-    return jax.tree.map(lambda a: jnp.sum(a, axis=0), by_columns(columns, labels, notes, how))
+    reasons, integrated, certified = jax.tree.map(lambda a: jnp.sum(a, axis=0),
+                                                  by_columns(columns, labels, notes, how))
+    return LabelStats(reasons=reasons, integrated=integrated, certified=certified)
 
 
-def summarise_one(labels, prepared: Prepared, options: RegionOptions) -> Summary:
-    """The `Summary` of one condition's label grid (nβ, nr), with the separatrix crossings of
+def summarise_one(labels, prepared: Prepared, options: RegionOptions) -> RegionSummary:
+    """The `RegionSummary` of one condition's label grid (nβ, nr), with the separatrix crossings of
     `prepared` where it holds one."""
     grid, sep = options.grid, prepared.separatrix
     dtype = prepared.equilibria.points.dtype
@@ -260,17 +275,16 @@ def summarise_one(labels, prepared: Prepared, options: RegionOptions) -> Summary
         stable = labels >= 0
         r_lo, r_hi, _, length = _columns(stable, cross, grid)
         intervals, n_intervals = column_intervals(stable, cross, grid, options.max_intervals)
-        return stable, r_lo, r_hi, length, intervals, n_intervals, _column_counts(labels)
+        return r_lo, r_hi, length, intervals, n_intervals, _column_counts(labels)
 
     if cross.shape[0] == 1:        # the same crossings in every column
         out = by_columns(lambda labels: columns(labels, cross), labels)
     else:
         out = by_columns(columns, labels, cross)
-    stable, r_lo, r_hi, length, intervals, n_intervals, counts = out
-    return Summary(stable=stable, r_lo=r_lo, r_hi=r_hi, intervals=intervals,
-                   n_intervals=n_intervals, multi_interval=n_intervals > 1,
-                   area=column_area(length, grid), counts=jnp.sum(counts, axis=0),
-                   unexplained=bad)
+    r_lo, r_hi, length, intervals, n_intervals, counts = out
+    return RegionSummary(r_lo=r_lo, r_hi=r_hi, intervals=intervals, n_intervals=n_intervals,
+                         multi_interval=n_intervals > 1, area=column_area(length, grid),
+                         counts=jnp.sum(counts, axis=0), unexplained=bad)
 
 
 def area_one(model, cond, options: RegionOptions, stable) -> jax.Array:
