@@ -45,7 +45,7 @@ def queries(meta, n: int, rng) -> dict:
     """n random queries inside a sweep: β_r, r over the grid, the varying axes over their ranges."""
     q = {"beta_r": rng.uniform(meta.beta_r[0], meta.beta_r[-1], n),
          "r": rng.uniform(*meta.r_window, n)}
-    for d, a in zip(meta.dims, meta.axes):
+    for d, a in zip(meta.varying, meta.axes):
         q[d] = rng.uniform(a[0], a[-1], n)
     return q
 
@@ -79,7 +79,7 @@ def bench_sweep(path, lookup: Lookup, atlas: Atlas, name: str, n: int, repeat: i
     meta = lookup.metas[name]
     q = queries(meta, n, rng)
     one = {k: float(v[0]) for k, v in q.items()}
-    out = {"sweep": name, "dims": len(meta.dims)}
+    out = {"sweep": name, "dims": len(meta.varying)}
     out["numpy_single_us"] = 1e6 * best(lambda: lookup.classify(**one, group=name), 2000, repeat)
     out["numpy_single_cpu_us"] = 1e6 * best(lambda: lookup.classify(**one, group=name), 2000,
                                              repeat, time.process_time)
@@ -125,8 +125,8 @@ def main(argv=None) -> None:
             print(f"{path} not found: timing a synthetic atlas with atlas/paper.toml's layout")
             path = synthetic_paper_atlas(pathlib.Path(tmp))
         lookup, atlas = Lookup.open(path), Atlas.open(path)
-        one_axis = next((m.name for m in lookup.metas.values() if len(m.dims) == 1), None)
-        widest = max(lookup.metas.values(), key=lambda m: len(m.dims)).name
+        one_axis = next((m.name for m in lookup.metas.values() if len(m.varying) == 1), None)
+        widest = max(lookup.metas.values(), key=lambda m: len(m.varying)).name
         rng = np.random.default_rng(0)
         print(f"atlas {path}; {jax.devices()[0].platform} ({jax.local_device_count()} devices), "
               f"{os.cpu_count()} CPUs, numpy on {lookup_module.THREADS} threads; batch {args.n}, "

@@ -43,7 +43,7 @@ REACH = (1, 2, 4)
 def random_queries(meta, n: int, states: int, rng) -> dict:
     """`states` random states at each of n random conditions, flat: the varying axes uniform, the
     fixed ones at their values, tied ones equal to their leaders."""
-    cond = {d: np.repeat(rng.uniform(a[0], a[-1], n), states) for d, a in zip(meta.dims, meta.axes)}
+    cond = {d: np.repeat(rng.uniform(a[0], a[-1], n), states) for d, a in zip(meta.varying, meta.axes)}
     cond.update({d: np.full(n * states, v) for d, v in meta.fixed})
     cond.update({f: cond[lead] for f, lead in meta.ties})
     (b0, b1), (r0, r1) = (meta.beta_r[0], meta.beta_r[-1]), meta.r_window
@@ -54,7 +54,7 @@ def steps(meta, q: dict) -> dict:
     """One grid cell along each axis at each query: Δr, Δβ_r, and each varying axis's spacing."""
     out = {"r": np.full(q["r"].shape, meta.r_step), "beta_r": np.full(q["r"].shape,
                                                                      meta.beta_r[1] - meta.beta_r[0])}
-    for d, a in zip(meta.dims, meta.axes):
+    for d, a in zip(meta.varying, meta.axes):
         i = np.clip(np.searchsorted(a, q[d], side="right") - 1, 0, len(a) - 2)
         out[d] = np.diff(a)[i]
     return out
@@ -64,7 +64,7 @@ def boundary_reach(lookup, name: str, q: dict, label) -> np.ndarray:
     """Per query, the smallest k of `REACH` for which the classifier's label changes within ±k
     cells along some axis (np.inf: none up to the largest)."""
     meta = lookup.metas[name]
-    step, given = steps(meta, q), {k: v for k, v in q.items() if k in meta.dims or k in ("beta_r", "r")}
+    step, given = steps(meta, q), {k: v for k, v in q.items() if k in meta.varying or k in ("beta_r", "r")}
     reach = np.full(label.shape, np.inf)
     for k in sorted(REACH, reverse=True):
         for axis, h in step.items():
@@ -84,7 +84,7 @@ def check_sweep(lookup, spec, model, name: str, n: int, states: int, rng) -> dic
                                                              "load_shift")})
     truth = np.asarray(pj.classify_states(model, x, cond, options=spec.numerics.region))
     seconds = time.perf_counter() - t0
-    given = {k: v for k, v in q.items() if k in meta.dims or k in ("beta_r", "r")}
+    given = {k: v for k, v in q.items() if k in meta.varying or k in ("beta_r", "r")}
     answer = lookup.assess(**given, group=name)
     decided = (truth != Label.UNDECIDED) & (answer.label != Label.UNDECIDED)
     wrong = decided & (answer.label != truth)
@@ -120,7 +120,7 @@ def main(argv=None) -> None:
     rng = np.random.default_rng(args.seed)
     rows = []
     for name in args.sweep or lookup.groups:
-        if not lookup.metas[name].dims:
+        if not lookup.metas[name].varying:
             continue
         row = check_sweep(lookup, spec, model, name, args.n, args.states, rng)
         rows.append(row)

@@ -176,7 +176,7 @@ def random_columns(c, beta_r, r):
 RANDOM_SPEC = SPEC + """[sweep.uneven]
 vx = [10.0, 11.0, 11.5, 20.0, 33.0, 40.0]
 """
-"""SPEC and a sweep on a non-uniform axis (located through `interp.cell_guess`'s table)."""
+"""SPEC and a sweep on a non-uniform axis (located through `layout.cell_guess`'s table)."""
 
 
 def write_random(path) -> pathlib.Path:

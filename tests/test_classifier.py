@@ -65,7 +65,7 @@ def test_jax_and_numpy_paths_agree_on_random_intervals(tmp_path):
         n = 2 * query.CHUNK + 123
         q = {"beta_r": rng.uniform(meta.beta_r[0], meta.beta_r[-1], n),
              "r": rng.uniform(*meta.r_window, n)}
-        q.update({d: rng.uniform(a[0], a[-1], n) for d, a in zip(meta.dims, meta.axes)})
+        q.update({d: rng.uniform(a[0], a[-1], n) for d, a in zip(meta.varying, meta.axes)})
         a = lookup.assess(**q, group=name)
         for b in (atlas.assess(**q, group=name),
                   atlas.assess(**{k: v[:1] for k, v in q.items()}, group=name)):

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from pendjax.atlas import interp
+from pendjax.atlas import rule
 from pendjax.atlas.build import build_atlas
 from pendjax.atlas.lookup import Label, Lookup
 from pendjax.atlas.query import Atlas
@@ -123,12 +123,12 @@ def test_margin_gradient_in_the_upper_interval(paths):
     np.testing.assert_allclose(jax.grad(margin)(x), [0.0, -1.0, -0.01], atol=1e-12)
 
 
-@pytest.mark.parametrize("d", sorted(interp.NETWORKS))
+@pytest.mark.parametrize("d", sorted(rule.NETWORKS))
 def test_sorting_networks_sort_every_input(d):
     # the 0-1 principle: a network that sorts every 0/1 input sorts every input
     bits = ((np.arange(2 ** d)[:, None] >> np.arange(d)) & 1).astype(float)
     ts = list(bits.T)
-    offsets, weights = interp.NUMPY.simplex(ts, tuple(10 ** k for k in range(d)))
+    offsets, weights = rule.NUMPY.simplex(ts, tuple(10 ** k for k in range(d)))
     values = np.stack([1.0 - np.cumsum(weights[:-1], axis=0)[k] for k in range(d)], axis=1)
     np.testing.assert_array_equal(values, -np.sort(-bits, axis=1))
     np.testing.assert_array_equal(np.sum(weights, axis=0), 1.0)

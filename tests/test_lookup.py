@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from helpers import ROOT, random_full_queries, surfaces, write_random, write_synthetic
-from pendjax.atlas import interp, store
+from pendjax.atlas import layout, rule, store
 from pendjax.atlas import lookup as lookup_module
 from pendjax.atlas.lookup import Label, Lookup, OutOfRange
 
@@ -42,6 +42,25 @@ def test_scalar_path_equals_array_path(synthetic):
         assert one.label == batch.label[k] and one.margin == batch.margin[k]
 
 
+def test_the_single_query_path_runs_the_rule_of_the_array_paths(synthetic, monkeypatch):
+    """One rule: a change to `rule`'s decision (here every margin set to 7 rad/s) changes the
+    answers of single queries as it changes a batch's (the scalar path records the rule when a
+    sweep first answers, so the atlas is opened after the change)."""
+    decide = rule._decide
+
+    def changed(xp, meta, fields, r):
+        label, margin, undecided = decide(xp, meta, fields, r)
+        return label, margin * 0.0 + 7.0, undecided
+
+    monkeypatch.setattr(rule, "_decide", changed)
+    atlas = Lookup.open(synthetic)
+    q = random_full_queries(np.random.default_rng(7), 20)
+    q["r"] = np.zeros(20)  # inside every column's interval: finite margins
+    batch = atlas.classify(**q)
+    single = [atlas.classify(**{k: float(v[i]) for k, v in q.items()}).margin for i in range(20)]
+    assert np.all(batch.margin == 7.0) and single == [7.0] * 20
+
+
 @pytest.fixture(scope="module")
 def synthetic_lookup(tmp_path_factory):
     return Lookup.open(write_random(tmp_path_factory.mktemp("random") / "random.h5"))
@@ -68,7 +87,7 @@ def test_scalar_path_equals_array_path_on_nodes_ties_and_edges(synthetic_lookup,
 
     q = {"beta_r": value(meta.beta_r),
          "r": value(np.linspace(*meta.r_window, meta.n_r))}
-    q.update({d: value(a) for d, a in zip(meta.dims, meta.axes)})
+    q.update({d: value(a) for d, a in zip(meta.varying, meta.axes)})
     for fixed, v in meta.fixed:
         if data.draw(st.booleans()):
             q[fixed] = data.draw(st.sampled_from([v, v + 1e-9]))
@@ -110,14 +129,14 @@ def test_cell_guess_locates_exactly_like_bisection(axis, fractions):
     a = np.sort(np.asarray(axis))
     if np.min(np.diff(a)) < 1e-9 * (a[-1] - a[0]):
         return
-    inv, table = interp.cell_guess(a)
+    inv, table = layout.cell_guess(a)
     if inv is None:  # too many buckets: bisection
         return
     x = np.concatenate([a, 0.5 * (a[1:] + a[:-1]), np.nextafter(a, -np.inf), np.nextafter(a, np.inf),
                         a[0] + np.asarray(fractions) * (a[-1] - a[0])])
     x = np.clip(x, a[0], a[-1])
     expected = np.clip(np.searchsorted(a, x, side="right") - 1, 0, a.size - 2)
-    np.testing.assert_array_equal(interp.NUMPY.cell(a, x, a[0], inv, table), expected)
+    np.testing.assert_array_equal(rule.NUMPY.cell(a, x, a[0], inv, table), expected)
 
 
 def test_chunked_batches_equal_one_pass(synthetic, monkeypatch):
@@ -218,6 +237,8 @@ def assert_imports(statement: str, absent: str) -> None:
 
 
 @pytest.mark.parametrize("module", ["pendjax.lookup", "pendjax.atlas.lookup", "pendjax.atlas.interp",
+                                    "pendjax.atlas.rule", "pendjax.atlas.layout",
+                                    "pendjax.atlas.answers", "pendjax.atlas.choice",
                                     "pendjax.atlas.scalar", "pendjax.atlas.store"])
 def test_numpy_readers_import_without_jax(module):
     # the packages re-export lazily, so the numpy path (lookup, interp, store) never imports JAX

@@ -264,7 +264,7 @@ def edge_queries(meta, rng):
     r = np.linspace(*meta.r_window, meta.n_r)
     rq = np.concatenate([r, 0.5 * (r[1:] + r[:-1])])
     b, rr = np.meshgrid(np.linspace(meta.beta_r[0], meta.beta_r[-1], 301), rq, indexing="ij")
-    return b, rr, {d: float(rng.uniform(a[0], a[-1])) for d, a in zip(meta.dims, meta.axes)}
+    return b, rr, {d: float(rng.uniform(a[0], a[-1])) for d, a in zip(meta.varying, meta.axes)}
 
 
 @pytest.mark.parametrize("x64", [True, False])

@@ -19,7 +19,7 @@ _EXPORTS = {
     "AtlasSpec": "spec", "SpecError": "errors", "load_spec": "spec", "parse_spec": "spec",
     "AtlasError": "errors", "AtlasFile": "store", "open_atlas": "store",
     "Atlas": "query", "Lookup": "lookup",
-    "Label": "lookup", "Classification": "interp", "OutOfRange": "interp",
+    "Label": "lookup", "Classification": "answers", "OutOfRange": "interp",
 }
 
 __all__ = sorted(_EXPORTS)

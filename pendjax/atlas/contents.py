@@ -20,7 +20,7 @@ import numpy as np
 from .. import _xarray
 from .. import conventions as cv
 from ..conventions import EquilibriumKind, Label
-from . import interp, store
+from . import choice, store
 
 
 def _unit(units: str) -> str:
@@ -113,12 +113,12 @@ class Conditions(Mapping):
 
 def sweeps(metas) -> dict[str, tuple[str, ...]]:
     """Sweep name → its varying condition axes (the `SweepMeta`s of an `Atlas` or a `Lookup`)."""
-    return {m.name: tuple(m.dims) for m in metas}
+    return {m.name: tuple(m.varying) for m in metas}
 
 
 def conditions(meta) -> Conditions:
-    """The `Conditions` of a sweep from its `pendjax.atlas.interp.SweepMeta`."""
-    values = dict(zip(meta.dims, (np.asarray(a, np.float64) for a in meta.axes)))
+    """The `Conditions` of a sweep from its `pendjax.atlas.layout.SweepMeta`."""
+    values = dict(zip(meta.varying, (np.asarray(a, np.float64) for a in meta.axes)))
     values.update({k: np.array([v], np.float64) for k, v in meta.fixed})
     ties = dict(meta.ties)
     axes = {}
@@ -132,7 +132,7 @@ def conditions(meta) -> Conditions:
 def pick(metas, group: str) -> object:
     """The `SweepMeta` named `group` (a `ValueError` naming the sweeps otherwise)."""
     by_name = {m.name: m for m in metas}
-    interp.check_group(by_name, group)
+    choice.check_group(by_name, group)
     return by_name[group]
 
 
@@ -161,7 +161,7 @@ class SweepContents:
         width = max((len(m.name) for m in metas), default=0)
         for m in metas:
             axes = [f"{d} {len(a)} values {a[0]:.6g}…{a[-1]:.6g}{_unit(cv.AXES[d].units)}"
-                    for d, a in zip(m.dims, m.axes)]
+                    for d, a in zip(m.varying, m.axes)]
             axes += [f"{follower} = {lead} (tied)" for follower, lead in m.ties]
             size = int(np.prod([len(a) for a in m.axes], dtype=np.int64))
             lines.append(f"  {m.name:<{width}}  {size} condition(s): {', '.join(axes) or 'fixed'}")

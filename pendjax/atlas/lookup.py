@@ -27,8 +27,9 @@ import tomllib
 import numpy as np
 
 from ..conventions import CONDITION_NAMES, Label
-from . import contents, interp, scalar
-from .interp import Assessment, Classification, OutOfRange
+from . import choice, contents, interp, layout, rule, scalar
+from .answers import Assessment, Classification, answered
+from .interp import OutOfRange
 from .store import AtlasError, open_atlas
 
 __all__ = ["AtlasError", "Assessment", "Classification", "Label", "Lookup", "OutOfRange",
@@ -50,7 +51,7 @@ def _is_scalar(beta_r, r, values) -> bool:
     return all(isinstance(v, _SCALARS) and not isinstance(v, bool) for v in (beta_r, r, *given))
 
 
-def read_sweeps(path, group: str | None = None) -> dict[str, tuple[interp.SweepMeta, interp.Data]]:
+def read_sweeps(path, group: str | None = None) -> dict[str, tuple[layout.SweepMeta, layout.Data]]:
     """Sweep name → (meta, numpy data) of an atlas file (all sweeps, or only `group`).
 
     Raises `AtlasError` for a missing, foreign, damaged or incomplete file or an unknown group.
@@ -58,7 +59,7 @@ def read_sweeps(path, group: str | None = None) -> dict[str, tuple[interp.SweepM
     with open_atlas(path) as f:
         names = f.sweeps if group is None else (f[group].name,)
         nominal = _nominal(f.spec_text)
-        return {name: interp.load(f[name], nominal) for name in names}
+        return {name: layout.load(f[name], nominal) for name in names}
 
 
 def _nominal(spec_text: str) -> dict[str, float]:
@@ -85,7 +86,7 @@ class Lookup(contents.SweepContents):
         self.metas = {k: m for k, (m, _) in sweeps.items()}
         self._data = {k: d for k, (_, d) in sweeps.items()}
         self._scalar: dict[str, scalar.ScalarSweep] = {}
-        self._order = sorted(self.metas, key=lambda k: len(self.metas[k].dims))
+        self._order = sorted(self.metas, key=lambda k: len(self.metas[k].varying))
         self.group = group
 
     @classmethod
@@ -106,7 +107,7 @@ class Lookup(contents.SweepContents):
           `load_shift` (fractions): arrays that broadcast together. An omitted axis takes the
           sweep's value where the sweep holds it fixed (or tied to another axis).
         - `group`: the sweep to use; default the one given to `open`, else chosen by coverage
-          (`pendjax.atlas.interp.choose`): the first sweep (fewest varying axes first, then file
+          (`pendjax.atlas.choice.choose`): the first sweep (fewest varying axes first, then file
           order) that holds every query, an omitted axis that it varies taken at the atlas's
           nominal value; where none holds them all, an `OutOfRange` naming every sweep and why
           (with "error"), else the one holding most.
@@ -115,11 +116,11 @@ class Lookup(contents.SweepContents):
         **Returns:** `Classification(label, margin)`: int8 codes of `Label` and float64 margins in
         rad/s (> 0 inside; −inf where no column is stable; NaN where UNDECIDED or INVALID); a
         `Label` and a float for a query of Python scalars; with `sweep`, `condition`, `clipped`,
-        `moved` and `nominal`, where it was computed (`pendjax.atlas.interp._Answered`).
+        `moved` and `nominal`, where it was computed (`pendjax.atlas.answers._Answered`).
         """
         label, margin, _, where = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift),
                                                group, out_of_range)
-        return interp.answered(Classification(label, margin), where)
+        return answered(Classification(label, margin), where)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None, load_shift=None,
                group: str | None = None, out_of_range: str = "error") -> Assessment:
@@ -130,15 +131,15 @@ class Lookup(contents.SweepContents):
         """
         *answer, where = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group,
                                       out_of_range)
-        return interp.answered(Assessment(*answer), where)
+        return answered(Assessment(*answer), where)
 
     def _answer(self, beta_r, r, values: tuple, group, out_of_range: str) -> tuple:
-        """(label, margin, undecided, where: the arguments of `interp.answered`) of queries with
+        """(label, margin, undecided, where: the arguments of `answers.answered`) of queries with
         the condition `values` in `CONDITION_NAMES` order (None: omitted)."""
         if not _is_scalar(beta_r, r, values):
             cond = dict(zip(CONDITION_NAMES, values))
             interp.check_arguments(beta_r, r, cond)
-            name, cond, nominal = interp.choose(interp.NUMPY, self.metas, beta_r, r, cond,
+            name, cond, nominal = choice.choose(rule.NUMPY, self.metas, beta_r, r, cond,
                                                 group or self.group, out_of_range)
             meta = self.metas[name]
             answer = _batched(meta, self._data[name], beta_r, r, cond, out_of_range)
@@ -154,7 +155,7 @@ class Lookup(contents.SweepContents):
         `out_of_range="clip"` or "nan" where no sweep holds them all)."""
         if not _is_scalar(beta_r, r, tuple(cond.values())):
             interp.check_arguments(beta_r, r, cond)
-            return interp.choose(interp.NUMPY, self.metas, beta_r, r, cond, group or self.group)[0]
+            return choice.choose(rule.NUMPY, self.metas, beta_r, r, cond, group or self.group)[0]
         interp.check_names(cond)
         values = tuple(cond.get(a) for a in CONDITION_NAMES)
         return self._scalar_sweep_for(beta_r, r, values, group)[0].meta.name
@@ -165,7 +166,7 @@ class Lookup(contents.SweepContents):
     def _scalar_sweep_for(self, beta_r, r, values: tuple, group, out_of_range: str = "clip"):
         """(sweep, condition values to evaluate there, the axes of them taken at the nominal
         value) of one query of Python numbers (condition `values` in `CONDITION_NAMES` order):
-        `group`, the default one or the only one, else by `interp.choose`'s rule: the first
+        `group`, the default one or the only one, else by `choice.choose`'s rule: the first
         sweep (fewest varying axes, then file order) that holds the query, an omitted axis it
         varies at the nominal value; where none does, an `OutOfRange` naming every sweep with
         `out_of_range="error"`, else the first of those that move the fewest arguments."""
@@ -180,14 +181,14 @@ class Lookup(contents.SweepContents):
                 return sweep, filled, nominal
             tried.append((sweep, filled, nominal))
         if out_of_range == "error":
-            raise OutOfRange(interp.refusal([
-                interp.why_not(s.meta, beta_r, r, dict(zip(CONDITION_NAMES, v)), n)
+            raise OutOfRange(choice.refusal([
+                choice.why_not(s.meta, beta_r, r, dict(zip(CONDITION_NAMES, v)), n)
                 for s, v, n in tried]))
-        return min(tried, key=lambda t: interp.moved_count(t[0].meta, beta_r,
+        return min(tried, key=lambda t: choice.moved_count(t[0].meta, beta_r,
                                                            dict(zip(CONDITION_NAMES, t[1]))))
 
     def _scalar_sweep(self, name: str) -> scalar.ScalarSweep:
-        interp.check_group(self.metas, name)
+        choice.check_group(self.metas, name)
         sweep = self._scalar[name] = scalar.ScalarSweep(self.metas[name], self._data[name])
         return sweep
 
@@ -214,7 +215,7 @@ def _batched(meta, data, beta_r, r, cond: dict, out_of_range: str) -> tuple:
     def chunk(start: int) -> None:
         b, rr, *values = (a[start:start + CHUNK] for a in flat)
         part = dict(zip(given, values))
-        *answer, ok = interp.evaluate(interp.NUMPY, meta, data, b, rr, part, out_of_range)
+        *answer, ok = interp.evaluate(rule.NUMPY, meta, data, b, rr, part, out_of_range)
         if out_of_range == "error":
             interp.check_inside(meta, ok, b, rr, part)
         for whole, piece in zip(out, answer):

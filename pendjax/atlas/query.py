@@ -30,8 +30,8 @@ import numpy as np
 
 from .._validate import is_traced
 from ..conventions import Label
-from . import contents, interp
-from .interp import Assessment, Classification
+from . import choice, contents, interp, rule
+from .answers import Assessment, Classification, answered
 from .lookup import read_sweeps
 
 __all__ = ["Assessment", "Atlas", "Classification", "Label"]
@@ -62,7 +62,7 @@ def _rounded_jvp(primals, tangents):
     return _rounded(*primals), tangents[0]
 
 
-JNP = interp.namespace(jnp, _take, _rounded)
+JNP = rule.namespace(jnp, _take, _rounded)
 """jax.numpy as the `xp` of `interp.evaluate`."""
 
 
@@ -191,7 +191,7 @@ class Atlas(contents.SweepContents):
           `load_shift` (fractions): arrays that broadcast together. An omitted axis takes the
           sweep's value where the sweep holds it fixed (or tied to another axis).
         - `group`: the sweep to use; default the one given to `open`, else chosen by coverage
-          (`pendjax.atlas.interp.choose`: the first sweep, fewest varying axes first, that holds
+          (`pendjax.atlas.choice.choose`: the first sweep, fewest varying axes first, that holds
           every query, an omitted axis it varies at the atlas's nominal value). Under
           `jit`/`grad`/`vmap` the values are not known, so an atlas with several sweeps needs
           `group`.
@@ -220,7 +220,7 @@ class Atlas(contents.SweepContents):
         return _answered(Assessment(*answer), where)
 
     def _answer(self, beta_r, r, cond: dict, group, out_of_range: str, undecided: bool) -> tuple:
-        """(label, margin, undecided share or None, where: the arguments of `interp.answered`,
+        """(label, margin, undecided share or None, where: the arguments of `answers.answered`,
         or None under a JAX transformation)."""
         interp.check_arguments(beta_r, r, cond)
         metas = dict(zip(self._index, self.metas))
@@ -230,7 +230,7 @@ class Atlas(contents.SweepContents):
             raise ValueError(f"this atlas has several sweeps ({', '.join(metas)}): pass group= "
                              "when classify runs under jit, grad or vmap")
         if name is None or name not in metas:
-            name, cond, nominal = interp.choose(interp.NUMPY, metas, np.asarray(beta_r),
+            name, cond, nominal = choice.choose(rule.NUMPY, metas, np.asarray(beta_r),
                                                 np.asarray(r), _as_numpy(cond), name,
                                                 out_of_range)
         k = self._index[name]
@@ -260,5 +260,5 @@ class Atlas(contents.SweepContents):
 
 
 def _answered(answer, where):
-    """`answer` with where it was computed (`interp.answered`), unless traced (`where` None)."""
-    return answer if where is None else interp.answered(answer, where)
+    """`answer` with where it was computed (`answers.answered`), unless traced (`where` None)."""
+    return answer if where is None else answered(answer, where)
