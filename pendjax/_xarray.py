@@ -79,16 +79,8 @@ MASKS = ("exists", "multi_interval")
 
 def grid_labels(labels, exists) -> np.ndarray:
     """int8 `Label` codes of grid points from their slot/`Outcome` codes (..., nβ, nr) and the
-    existence of a stable equilibrium at their condition (...,): a converged point is STABLE, an
-    UNDECIDED one UNDECIDED, a diverged one UNSTABLE_REGION_EXISTS or, with no stable
-    equilibrium, NO_STABLE_REGION; NOT_COMPUTED is INVALID."""
-    labels = np.asarray(labels)
-    exists = np.asarray(exists).astype(bool)[..., None, None]
-    out = np.where(exists, int(Label.UNSTABLE_REGION_EXISTS), int(Label.NO_STABLE_REGION))
-    out = np.where(labels >= 0, int(Label.STABLE), out)
-    out = np.where(labels == int(Outcome.UNDECIDED), int(Label.UNDECIDED), out)
-    out = np.where(labels == int(Outcome.NOT_COMPUTED), int(Label.INVALID), out)
-    return out.astype(np.int8)
+    existence of a stable equilibrium at their condition (...,) (`conventions.outcome_labels`)."""
+    return cv.outcome_labels(labels, np.asarray(exists, bool)[..., None, None])
 
 
 def coded(values, kinds: type[enum.IntEnum], decode: bool, dtype="i1"):
@@ -187,7 +179,6 @@ def region_dataset(region, cond=None, decode: bool = True):
     eq_kind, kind_attrs = coded(kind, EquilibriumKind, decode)
     data = {
         "exists": (batch, *mask(exists, decode)),
-    summary = region.summary
         "primary": (batch, np.asarray(region.primary).astype(np.int8),
                     {"flag_values": np.array([NO_SLOT], "i1"), "flag_meanings": "none"}),
         "eq_beta_r": ((*batch, "slot"), points[..., 0], {}),
@@ -196,6 +187,7 @@ def region_dataset(region, cond=None, decode: bool = True):
         "eq_eig_re": ((*batch, "slot", "eig"), eig.real, {}),
         "eq_eig_im": ((*batch, "slot", "eig"), eig.imag, {}),
     }
+    summary = region.summary
     if region.labels is not None:
         labels = np.asarray(region.labels).astype(np.int8)
         counts = np.asarray(summary.counts)

@@ -495,7 +495,7 @@ def run_explore(args) -> int:
         if args.grid is not None or args.host != "127.0.0.1" or args.port != 5006:
             print("pendjax: error: --host, --port and --grid are for --live", file=sys.stderr)
             return EXIT_USAGE
-        from .atlas.explore import write_explorer
+        from .explore.page import write_explorer
 
         out = _output(args.output or args.source.with_suffix(".html"), "-o", args.source,
                       makes_folder=True)
@@ -507,7 +507,7 @@ def run_explore(args) -> int:
         return EXIT_USAGE
     import jax
 
-    from .atlas.explore_live import LIVE_GRID, LiveSource, serve
+    from .explore.live import LIVE_GRID, LiveSource, serve
 
     source = LiveSource(args.source)
     if source.spec.numerics.dtype == "float64":

@@ -159,6 +159,24 @@ class Label(enum.IntEnum):
     """No answer for this input: NaN, or (lookup with `out_of_range="nan"`) outside the atlas."""
 
 
+def outcome_labels(outcome, exists, xp=np):
+    """int8 `Label` codes of integration outcomes, the one rule from an outcome to a label.
+
+    `outcome`: a slot k ≥ 0 (converged to that stable equilibrium) or an `Outcome` code; `exists`
+    (broadcasting against it): whether a stable equilibrium exists at the state's condition.
+    NOT_COMPUTED → INVALID (no result); else, where no stable equilibrium exists,
+    NO_STABLE_REGION (whatever the trajectory did: no state lies in a stable region there); else
+    a slot → STABLE, UNDECIDED → UNDECIDED, DIVERGED → UNSTABLE_REGION_EXISTS. `xp`: the array
+    namespace (numpy, or `jax.numpy` inside a traced program).
+    """
+    outcome = xp.asarray(outcome)
+    out = xp.where(outcome >= 0, int(Label.STABLE),
+                   xp.where(outcome == int(Outcome.UNDECIDED), int(Label.UNDECIDED),
+                            int(Label.UNSTABLE_REGION_EXISTS)))
+    out = xp.where(xp.asarray(exists, bool), out, int(Label.NO_STABLE_REGION))
+    return xp.where(outcome == int(Outcome.NOT_COMPUTED), int(Label.INVALID), out).astype(xp.int8)
+
+
 class EquilibriumKind(enum.IntEnum):
     """Type of an equilibrium from its Jacobian J."""
 

@@ -39,7 +39,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import pendjax as pj  # noqa: E402
-from pendjax.atlas.explore import write_explorer  # noqa: E402
+from pendjax.explore.page import write_explorer  # noqa: E402
 from pendjax.atlas.report import steering_closure  # noqa: E402
 from pendjax.cli import main as cli  # noqa: E402
 

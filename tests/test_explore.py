@@ -23,7 +23,7 @@ import pytest
 
 import browser
 from pendjax.atlas import build as atlas_build
-from pendjax.atlas import explore
+from pendjax.explore import nodes, page as explore_page
 from pendjax.atlas.lookup import Lookup
 from pendjax.cli import main
 from pendjax.conventions import Label
@@ -45,7 +45,7 @@ def atlas(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def page(atlas):
-    return explore.write_explorer(atlas, atlas.with_suffix(".html"))
+    return explore_page.write_explorer(atlas, atlas.with_suffix(".html"))
 
 
 driver = pytest.fixture(scope="module")(browser.driver)
@@ -63,14 +63,17 @@ def timings():
 
 
 def file_codes(path, sweep: str, index: dict, k: int = 1) -> np.ndarray:
-    """Display codes of a node, read with h5py: slot >= 0 -> 0, -1 -> 1 (exists) or 2, else 3."""
+    """Display codes of a node, read with h5py: 2 everywhere where no stable equilibrium exists,
+    else slot >= 0 -> 0, -1 -> 1, else 3 (and -3, not computed, always 3)."""
     with h5py.File(path, "r") as f:
         g = f[sweep]
         at = tuple(index[d] for d in str(g.attrs["dims"]).split())
         labels, exists = g["labels"][at][::k, ::k], bool(g["exists"][at])
     codes = np.full(labels.shape, 3, np.uint8)
     codes[labels >= 0] = 0
-    codes[labels == -1] = 1 if exists else 2
+    codes[labels == -1] = 1
+    if not exists:  # no stable equilibrium: no state is in a stable region
+        codes[labels != -3] = 2
     return codes
 
 
@@ -108,23 +111,67 @@ def parse_readout(text: str):
 def test_every_shown_label_has_a_colour_and_a_legend():
     from pendjax.conventions import LABEL_COLOURS, LABEL_LEGENDS
 
-    assert set(explore.DISPLAY) <= set(LABEL_COLOURS) == set(LABEL_LEGENDS)
+    assert set(nodes.DISPLAY) <= set(LABEL_COLOURS) == set(LABEL_LEGENDS)
     assert len(set(LABEL_COLOURS.values())) == len(LABEL_COLOURS)   # no two labels look alike
 
 
 def test_display_codes_follow_the_labels_of_model_section_5():
-    labels = np.array([[[0, 2, -1, -2]], [[-1, -1, -2, 1]]], np.int8)  # two conditions
-    codes = explore.display_codes(labels, np.array([True, False]))
-    np.testing.assert_array_equal(codes, [[[0, 0, 1, 3]], [[2, 2, 3, 0]]])
-    assert [explore.DISPLAY[c] for c in (0, 1, 2, 3)] == [
+    labels = np.array([[[0, 2, -1, -2, -3]], [[-1, -1, -2, 1, -3]]], np.int8)  # two conditions
+    codes = nodes.display_codes(labels, np.array([True, False]))
+    # no stable equilibrium at the second: NO_STABLE_REGION, an UNDECIDED point too (model.md §5)
+    np.testing.assert_array_equal(codes, [[[0, 0, 1, 3, 3]], [[2, 2, 2, 2, 3]]])
+    assert [nodes.DISPLAY[c] for c in (0, 1, 2, 3)] == [
         Label.STABLE, Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION, Label.UNDECIDED]
 
 
+OUTCOME_LABELS = {  # (outcome, a stable equilibrium exists) -> Label, from docs/model.md §5
+    (0, True): Label.STABLE, (3, True): Label.STABLE,
+    (-1, True): Label.UNSTABLE_REGION_EXISTS, (-2, True): Label.UNDECIDED,
+    (-3, True): Label.INVALID, (-3, False): Label.INVALID,
+    (0, False): Label.NO_STABLE_REGION, (-1, False): Label.NO_STABLE_REGION,
+    (-2, False): Label.NO_STABLE_REGION}
+
+
+def test_one_rule_gives_the_label_of_an_outcome_to_the_library_the_xarray_and_the_page():
+    from pendjax import _xarray
+    from pendjax.conventions import outcome_labels
+
+    outcome, exists = (np.array(v) for v in zip(*OUTCOME_LABELS))
+    want = np.array([int(v) for v in OUTCOME_LABELS.values()], np.int8)
+    got = outcome_labels(outcome, exists)
+    assert got.dtype == np.int8
+    np.testing.assert_array_equal(got, want)
+    grid = _xarray.grid_labels(outcome[:, None, None], exists)  # one 1 x 1 grid per condition
+    np.testing.assert_array_equal(grid[:, 0, 0], want)
+    shown = nodes.display_codes(outcome[:, None, None], exists)[:, 0, 0]
+    assert [nodes.DISPLAY[c] for c in shown] == [
+        Label.UNDECIDED if v == Label.INVALID else v for v in OUTCOME_LABELS.values()]
+
+
+def test_the_page_javascript_is_the_package_data_file(page):
+    import importlib.resources
+    import tomllib
+
+    from pendjax.explore import figures
+
+    data = importlib.resources.files("pendjax.explore").joinpath("explorer.js")
+    code = data.read_text(encoding="utf-8")
+    assert "function pjx_node(s, n)" in code and "function pjx_api(views, current)" in code
+    assert "function pjx_node(s, n)" in page.read_text(encoding="utf-8")  # inlined in the page
+    doc = explore_page.explorer_document(page.with_suffix(".h5"))
+    callbacks = [m for m in doc.models if type(m).__name__ == "CustomJS"]
+    assert callbacks and all(m.code.startswith(code) for m in callbacks)
+    sources = [f.read_text() for f in pathlib.Path(figures.__file__).parent.glob("*.py")]
+    assert not any("function pjx_" in text for text in sources)  # no JavaScript kept in Python
+    pyproject = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "explorer.js" in pyproject["tool"]["setuptools"]["package-data"]["pendjax.explore"]
+
+
 def test_display_stride_keeps_both_budgets():
-    assert explore.display_stride(64, 64, 322) == 1  # the default atlas: full resolution
-    assert explore.display_stride(256, 256, 1) == 2  # 128² per node
-    assert explore.display_stride(128, 128, 1000) == 3  # 2²¹ points in all: 43² each
-    assert explore.display_stride(32, 32, 4, max_node_cells=256) == 2
+    assert nodes.display_stride(64, 64, 322) == 1  # the default atlas: full resolution
+    assert nodes.display_stride(256, 256, 1) == 2  # 128² per node
+    assert nodes.display_stride(128, 128, 1000) == 3  # 2²¹ points in all: 43² each
+    assert nodes.display_stride(32, 32, 4, max_node_cells=256) == 2
 
 
 def test_page_is_one_self_contained_file(page):
@@ -209,7 +256,7 @@ def test_page_in_browser_shows_the_stored_labels_and_the_classifier(driver, atla
         for dx, dy in [(-250, -150), (-200, 0), (-120, 120), (-60, -60), (0, 200), (-300, 100)]:
             ActionChains(driver).move_to_element_with_offset(fig, dx, dy).click().perform()
             i, j, shown, label, margin = parse_readout(browser.api(driver, "readout()"))
-            assert shown == explore.DISPLAY[codes[i, j]].name
+            assert shown == nodes.DISPLAY[codes[i, j]].name
             want = lookup.classify(float(beta_r[i]), float(r[j]), group=name, **state["condition"])
             assert label == want.label.name
             if math.isfinite(want.margin):
@@ -224,7 +271,7 @@ def test_page_in_browser_shows_the_stored_labels_and_the_classifier(driver, atla
 
 @needs_browser
 def test_downsampled_page_shows_every_kth_point_and_says_so(driver, atlas, tmp_path):
-    out = explore.write_explorer(atlas, tmp_path / "small.html", max_node_cells=256)
+    out = explore_page.write_explorer(atlas, tmp_path / "small.html", max_node_cells=256)
     load(driver, out.as_uri())
     state = browser.api(driver, "state()")
     assert browser.api(driver, "digest()") == browser.digest(
@@ -274,7 +321,8 @@ def test_live_app_answers_a_slider_move_with_the_engine_labels(driver, atlas):
         exists = bool(np.any(np.asarray(reg.equilibria.valid)
                              & (np.asarray(reg.equilibria.kind) == 0)))
         labels = np.asarray(reg.labels)
-        codes = np.where(labels >= 0, 0, np.where(labels == -1, 1 if exists else 2, 3))
+        codes = np.where(labels >= 0, 0, np.where(labels == -1, 1, 3)) if exists else \
+            np.full(labels.shape, 2)
         assert browser.api(driver, "digest('live')") == browser.digest(codes)
         nearest = {"delta": 0, "vx": 0, "slip_f": 0, "slip_r": 0, "load_shift": 0}  # δ ∈ {0, 0.04}
         assert browser.api(driver, "digest('stored')") == browser.digest(file_codes(atlas, "delta", nearest))
@@ -299,13 +347,13 @@ def test_live_app_answers_a_slider_move_with_the_engine_labels(driver, atlas):
 
 
 def test_live_source_from_a_spec_has_no_stored_nodes_and_computes_the_map():
-    from pendjax.atlas.explore_live import Engine, LiveSource
+    from pendjax.explore.live import LiveRegions, LiveSource
 
     source = LiveSource(TINY)
     assert source.nodes == {} and [s.name for s in source.spec.sweeps] == ["delta", "slip"]
     cond = {"delta": 0.02, "vx": 25.0, "slip_f": 0.05, "slip_r": 0.05, "load_shift": 0.0}
-    columns = Engine(source.spec).columns(cond, {"seq": 7})
-    assert columns["image"][0].shape == (48, 48) and columns["c_label"][0].size == 0
-    state = json.loads(columns["cond"][0])
+    columns = LiveRegions(source.spec).columns(cond, {"seq": 7})
+    assert columns["image"].shape == (48, 48) and columns["c_label"].size == 0
+    state = columns["state"]
     assert state["seq"] == 7 and state["condition"] == cond and state["seconds"] > 0
     assert "δ = 0.02 rad (1.15°)" in columns["readout"] and "undecided" in columns["readout"]

@@ -11,7 +11,6 @@ write it over one of its inputs, by any name (the same path, a symbolic or a har
 
 import concurrent.futures
 import hashlib
-import json
 import os
 import pathlib
 import shutil
@@ -22,7 +21,7 @@ import pytest
 
 import browser
 from pendjax.atlas import build as atlas_build
-from pendjax.atlas import explore
+from pendjax.explore import figures, nodes, page as explore_page
 from pendjax.atlas.errors import AtlasError
 from pendjax.cli import main
 
@@ -75,13 +74,13 @@ def atlas(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def page(atlas, tmp_path_factory):
-    return explore.write_explorer(atlas, tmp_path_factory.mktemp("page") / "page.html")
+    return explore_page.write_explorer(atlas, tmp_path_factory.mktemp("page") / "page.html")
 
 
 driver = pytest.fixture(scope="module")(browser.driver)
 
 
-class RenamedNodes(explore.SweepNodes):
+class RenamedNodes(nodes.SweepNodes):
     """A sweep shown under a hostile name, as a forged file's group name would give it (the
     classifier still reads the stored group)."""
 
@@ -121,8 +120,8 @@ def test_every_text_from_the_file_is_escaped_in_the_page_html(atlas, page, monke
     for fragment in (HOSTILE, "<img src=x", "<script>window"):
         assert fragment not in text, fragment
     assert text.count("<script") == text.count("</script>")  # no tag opened or closed by data
-    monkeypatch.setattr(explore, "SweepNodes", RenamedNodes)
-    doc = explore.explorer_document(atlas)
+    monkeypatch.setattr(explore_page, "SweepNodes", RenamedNodes)
+    doc = explore_page.explorer_document(atlas)
     shown = [t for t in div_texts(doc) if "pwned" in t]
     assert len(shown) >= 2  # the title, the sweep's name and its description
     for html in shown:
@@ -135,9 +134,9 @@ def test_every_text_from_the_file_is_escaped_in_the_page_html(atlas, page, monke
 
 
 def test_a_css_class_of_a_sweep_name_is_one_token_and_keeps_a_plain_name():
-    assert explore.css_name("slip_f") == "slip_f"
+    assert figures.css_name("slip_f") == "slip_f"
     names = [HOSTILE, HOSTILE + "a", "a b", "é"]
-    tokens = [explore.css_name(n) for n in names]
+    tokens = [figures.css_name(n) for n in names]
     assert len(set(tokens)) == len(names)
     assert all(t.replace("-", "").isalnum() for t in tokens), tokens
 
@@ -183,13 +182,13 @@ def test_page_in_browser_runs_no_text_of_the_file_and_shows_it_as_text(driver, a
 @needs_browser
 def test_a_sweep_named_with_script_runs_nothing_and_its_page_works(driver, atlas, tmp_path,
                                                                    monkeypatch):
-    monkeypatch.setattr(explore, "SweepNodes", RenamedNodes)
-    out = explore.write_explorer(atlas, tmp_path / "renamed.html")
+    monkeypatch.setattr(explore_page, "SweepNodes", RenamedNodes)
+    out = explore_page.write_explorer(atlas, tmp_path / "renamed.html")
     load(driver, out.as_uri())
     assert pwned(driver) == "undefined" and browser.errors(driver) == []
     assert browser.api(driver, "sweep()") == HOSTILE + "delta"
     assert browser.api(driver, "state()")["sweep"] == HOSTILE + "delta"
-    css = explore.css_name(HOSTILE + "delta")
+    css = figures.css_name(HOSTILE + "delta")
     (note,) = browser.deep(driver, f".pendjax-note-{css}")
     assert HOSTILE + "delta" in browser.text(driver, note)
     assert browser.deep(driver, f".pendjax-map-{css}") and browser.deep(driver, f".pendjax-slider-{css}-delta")
@@ -220,7 +219,7 @@ def test_live_page_runs_no_text_of_the_file_and_says_it_compiles_first(driver, a
 
 
 def test_live_explorer_refuses_an_atlas_whose_tir_file_changed(atlas, tmp_path, capsys):
-    from pendjax.atlas.explore_live import LiveSource
+    from pendjax.explore.live import LiveSource
 
     copy = tmp_path / "car.h5"
     shutil.copy(atlas, copy)
@@ -238,19 +237,18 @@ def test_live_explorer_refuses_an_atlas_whose_tir_file_changed(atlas, tmp_path, 
 def test_a_live_page_request_computes_no_region(atlas):
     from bokeh.document import Document
 
-    from pendjax.atlas.explore_live import Engine, LiveSource, Session
+    from pendjax.explore.live import LiveRegions, LiveSource, Session
 
     class NoWork(concurrent.futures.Executor):
         def submit(self, fn, *args, **kwargs):
             raise AssertionError("a page request queued a region computation")
 
     source = LiveSource(atlas)
-    nodes = source.nodes["delta"]
-    first = nodes.columns(0)  # stands for the map make_server computes at start
-    first["cond"] = [json.dumps({"sweep": "delta", "seq": 0, "seconds": 0.5,
-                                 "condition": nodes.condition(0)})]
+    stored = source.nodes["delta"]
+    first = stored.columns(0)  # stands for the map make_server computes at start
+    first["state"] = {"sweep": "delta", "seq": 0, "seconds": 0.5, "condition": stored.condition(0)}
     doc = Document()
-    Session(doc, source, Engine(source.spec, nodes.beta_r.size), NoWork(), "delta", first)
+    Session(doc, source, LiveRegions(source.spec, stored.beta_r.size), NoWork(), "delta", first)
     assert doc.roots and doc.title.startswith("pendjax live explorer")
 
 
@@ -276,7 +274,7 @@ def test_explore_refuses_to_write_its_page_over_the_atlas(atlas, tmp_path, kind,
     err = capsys.readouterr().err
     assert "is the input" in err and err.count("\n") == 1, err
     with pytest.raises(AtlasError, match="is the atlas"):
-        explore.write_explorer(source, out)
+        explore_page.write_explorer(source, out)
     assert sha256(source) == before
 
 

@@ -28,7 +28,7 @@ from .._batch import (batched, bucket, cast_floats, first, pad_batch, prepare_ba
 from .. import budget
 from .._types import Labels, State
 from .._validate import is_traced
-from ..conventions import EquilibriumKind, Label, Outcome
+from ..conventions import EquilibriumKind, Label, Outcome, outcome_labels
 from ..grid import StateGrid, Window
 from ..options import RegionOptions
 from ..params import Condition
@@ -227,10 +227,8 @@ def classify_states(model, x: State, cond: Condition, *, window=None,
                          max_jobs=options.label.max_jobs, scale=options.label.extend)
     inside = window.contains(xs[:, 0], xs[:, 1])
     has_stable = jnp.any(eq.valid & (eq.kind == int(EquilibriumKind.STABLE)), axis=-1)
-    out = jnp.where(raw == int(Outcome.UNDECIDED), int(Label.UNDECIDED),
-                    jnp.where((raw >= 0) & inside, int(Label.STABLE),
-                              int(Label.UNSTABLE_REGION_EXISTS)))
-    out = jnp.where(has_stable, out, int(Label.NO_STABLE_REGION))
+    raw = jnp.where((raw >= 0) & ~inside, int(Outcome.DIVERGED), raw)  # converged outside
+    out = outcome_labels(raw, has_stable, xp=jnp)
     out = jnp.where(_overflowed(model, xs, conds, window), int(Label.UNDECIDED), out)
     out = jnp.where(jnp.any(jnp.isnan(xs), axis=-1), int(Label.INVALID), out)
     return out.astype(jnp.int8).reshape(shape)

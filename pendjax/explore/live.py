@@ -5,7 +5,7 @@ to show beside the live region). `serve(source, ...)` runs the app on 127.0.0.1 
 unless another `host` is given): per sweep of the spec, one continuous slider per varying axis
 over the sweep's range; each move computes `pendjax.stable_region` at that condition on a small
 grid (`LIVE_GRID`² points over the spec's window, with the spec's numerics) and shows it with the
-figures of `pendjax.atlas.explore`, beside the nearest stored node when an atlas is given.
+figures of `pendjax.explore.figures`, beside the nearest stored node when an atlas is given.
 
 The conditions are traced, so the region program is compiled once (at start, after a line on
 stderr saying so and before the URL is printed) and every move reuses it; the first map, the same
@@ -17,8 +17,12 @@ An atlas's stored spec names its .tir files relative to the atlas: they are read
 refused unless their SHA-256 is the one the atlas recorded (its `tire_files` attribute), so the
 live map never shows another car than the stored nodes.
 
+Each computed region becomes the columns of one node (`nodes.node_columns`, as a stored node's)
+in a one-row store; the server replacing it makes the page copy it into the map with the page's
+own JavaScript (`pjx_node`), so a node is put on screen by one piece of code in both modes.
+
 The page's `window.pendjaxExplorer.state()` gives the live map's condition and `seq`, the number
-of regions computed in the session, and its `digest()` the live map's (see `explore`).
+of regions computed in the session, and its `digest()` the live map's (see `pendjax.explore.page`).
 """
 
 from __future__ import annotations
@@ -35,12 +39,12 @@ import time
 import numpy as np
 
 from .. import conventions as cv
-from .errors import AtlasError
-from .explore import (SweepNodes, display_codes, equilibrium_columns, float_list, html_div, js,
-                      map_columns, map_figure, summary_html)
-from .lookup import Lookup
-from .spec import AtlasSpec, load_spec, parse_spec
-from .store import open_atlas
+from ..atlas.errors import AtlasError
+from ..atlas.lookup import Lookup
+from ..atlas.spec import AtlasSpec, load_spec, parse_spec
+from ..atlas.store import open_atlas
+from .figures import html_div, js, map_figure, store_data
+from .nodes import SweepNodes, display_codes, node_columns
 
 LIVE_GRID = 48
 """Grid points per axis of the live region (48² answers a move in well under a second)."""
@@ -106,9 +110,9 @@ def initial_condition(sweep) -> dict[str, float]:
     return out
 
 
-class Engine:
-    """The region computation of the live map: `pendjax.stable_region` of the spec's model with
-    its numerics on an `n` × `n` grid over its window; `columns(cond)` is what the map shows."""
+class LiveRegions:
+    """The regions of the live map: `pendjax.stable_region` of the spec's model with its numerics
+    on an `n` × `n` grid over its window; `columns(cond, state)` is the node the map shows."""
 
     def __init__(self, spec: AtlasSpec, n: int = LIVE_GRID):
         from ..grid import StateGrid
@@ -130,8 +134,9 @@ class Engine:
         return stable_region(self.model, condition, self.grid, options=self.spec.numerics.region)
 
     def columns(self, cond: dict, state: dict) -> dict:
-        """The live map's columns at `cond` (`state`: the JSON-able state shown with it; the
-        seconds the computation took are added as "seconds")."""
+        """The live map's node at `cond` (`nodes.node_columns`; `state`: the JSON-able state shown
+        with it, to which the condition and the seconds the computation took, "seconds", are
+        added)."""
         start = time.perf_counter()
         reg = self.region(cond)
         eq = reg.equilibria
@@ -140,60 +145,53 @@ class Engine:
         exists = bool(np.any(kind == cv.EquilibriumKind.STABLE))
         codes = display_codes(np.asarray(reg.labels), exists)
         state = {**state, "condition": cond, "seconds": time.perf_counter() - start}
-        out = map_columns(codes, self.beta_r, self.r, state)
-        out.update(equilibrium_columns(points[:, 0], points[:, 1], kind))
-        out["r_lo"], out["r_hi"] = float_list(reg.r_lo), float_list(reg.r_hi)
-        out["readout"] = summary_html(cond, float(reg.area), tuple(map(int, reg.counts)), kind, None)
-        return out
-
-
-def _show(view, summary, columns: dict) -> None:
-    """Put a node's `columns` into a `MapView` and its summary `Div`."""
-    view.map.data = {k: columns[k] for k in view.map.data}
-    view.env.data = {**view.env.data, "r_lo": columns["r_lo"], "r_hi": columns["r_hi"]}
-    for src, key in zip(view.eqs, ("stable", "saddle", "unstable")):
-        src.data = {"x": columns[f"eq_x_{key}"], "y": columns[f"eq_y_{key}"]}
-    summary.text = columns["readout"]
+        return node_columns(state, codes, self.beta_r, self.r,
+                            equilibria=(points[:, 0], points[:, 1], kind), r_lo=reg.summary.r_lo,
+                            r_hi=reg.summary.r_hi, area=float(reg.summary.area),
+                            counts=tuple(map(int, reg.summary.counts)))
 
 
 class Session:
     """One browser session of the app: its widgets, and the latest-wins computation queue.
 
-    `sweep`: the sweep shown first; `first`: the live map's columns at its `initial_condition`
-    (`Engine.columns`, computed once by `make_server`: a page request computes no region)."""
+    `sweep`: the sweep shown first; `first`: the live map's node at its `initial_condition`
+    (`LiveRegions.columns`, computed once by `make_server`: a page request computes no region).
+    A node is shown by putting it into a one-row store (`live_store`, `stored_store`), which
+    the page copies into the map (`pjx_node`)."""
 
-    def __init__(self, doc, source: LiveSource, engine: Engine, executor, sweep: str, first: dict):
+    def __init__(self, doc, source: LiveSource, regions: LiveRegions, executor, sweep: str,
+                 first: dict):
         from bokeh.layouts import column, row
         from bokeh.models import Select
 
-        self.doc, self.source, self.engine, self.executor = doc, source, engine, executor
+        self.doc, self.source, self.regions, self.executor = doc, source, regions, executor
         self.busy, self.pending, self.seq = False, None, 0
         names = [s.name for s in source.spec.sweeps]
         self.select = Select(title="sweep", value=sweep, options=names, width=300,
                              css_classes=["pendjax-sweep"])
         self.sliders = column()
         self.status = html_div("", width=330, css_classes=["pendjax-status"])
-        self.summary = html_div("", width=330)
-        cond = json.loads(first["cond"][0])["condition"]
-        n = len(engine.beta_r)
-        self.live = map_figure(engine.beta_r, engine.r, first, f"live: stable_region on {n} × {n}",
-                               envelope_beta=engine.beta_r, width=600, css="pendjax-map-live")
-        views = {"live": self.live.view}
-        panels = [column(self.live.figure, self.live.readout)]
-        self.stored = self.stored_summary = None
+        n = len(regions.beta_r)
+        live = map_figure(regions.beta_r, regions.r, first, f"live: stable_region on {n} × {n}",
+                          envelope_beta=regions.beta_r, width=600, css="pendjax-map-live")
+        summary = html_div(first["readout"], width=330)
+        self.live_store = one_row_store(doc, live, first, summary)
+        views = {"live": live.view}
+        panels = [column(live.figure, live.readout)]
+        controls = [self.select, self.sliders, self.status, summary]
+        self.stored_store = None
         if source.nodes:
             nodes = source.nodes[self.select.value]
-            cols = nodes.columns(nodes.nearest(cond))
-            self.stored = map_figure(nodes.beta_r, nodes.r, cols, "nearest stored node",
-                                     envelope_beta=nodes.beta_r_full, width=400,
-                                     css="pendjax-map-stored", legend=False)
-            self.stored_summary = html_div(cols["readout"], width=330)
-            views["stored"] = self.stored.view
-            panels.append(column(self.stored.figure, self.stored.readout))
+            cols = nodes.columns(nodes.nearest(first["state"]["condition"]))
+            stored = map_figure(nodes.beta_r, nodes.r, cols, "nearest stored node",
+                                envelope_beta=nodes.beta_r_full, width=400,
+                                css="pendjax-map-stored", legend=False)
+            stored_summary = html_div(cols["readout"], width=330)
+            self.stored_store = one_row_store(doc, stored, cols, stored_summary)
+            views["stored"] = stored.view
+            panels.append(column(stored.figure, stored.readout))
+            controls += [html_div("<b>nearest stored node</b>"), stored_summary]
         self.select.on_change("value", lambda attr, old, new: self._sweep(new))
-        controls = [self.select, self.sliders, self.status, self.summary]
-        if self.stored_summary is not None:
-            controls += [html_div("<b>nearest stored node</b>"), self.stored_summary]
         doc.add_root(column(html_div("<h2>pendjax live explorer</h2>"), row(column(*controls), *panels)))
         doc.js_on_event("document_ready", js("pjx_api(views, () => 'live')", views=views))
         doc.title = f"pendjax live explorer: {source.path.name}"
@@ -220,7 +218,7 @@ class Session:
         if first is None:
             self.request()
         else:
-            self._apply_columns(first)
+            self._computed(first["state"])
 
     def condition(self) -> dict:
         """The five condition values the sliders (and the sweep's fixed and tied axes) give."""
@@ -241,7 +239,7 @@ class Session:
         self.seq += 1
         self.status.text = "computing…"
         state = {"sweep": self.sweep.name, "seq": self.seq}
-        future = self.executor.submit(self.engine.columns, cond, state)
+        future = self.executor.submit(self.regions.columns, cond, state)
         future.add_done_callback(lambda f: self.doc.add_next_tick_callback(functools.partial(self._done, f)))
 
     def _done(self, future) -> None:
@@ -254,13 +252,30 @@ class Session:
             self._submit()
 
     def _apply_columns(self, columns: dict) -> None:
-        state = json.loads(columns["cond"][0])
-        _show(self.live, self.summary, columns)
-        self.status.text = (f"region {state['seq']} computed in {state['seconds']:.2f} s "
-                            f"({len(self.engine.beta_r)}² grid points)")
-        if self.stored is not None:
+        """Show the live node `columns` and the stored node nearest its condition."""
+        self.live_store.data = store_data([columns])
+        self._computed(columns["state"])
+        if self.stored_store is not None:
             nodes = self.source.nodes[self.sweep.name]
-            _show(self.stored, self.stored_summary, nodes.columns(nodes.nearest(state["condition"])))
+            nearest = nodes.columns(nodes.nearest(columns["state"]["condition"]))
+            self.stored_store.data = store_data([nearest])
+
+    def _computed(self, state: dict) -> None:
+        """Say which region the live map shows (`state`: its node's) and how long it took."""
+        self.status.text = (f"region {state['seq']} computed in {state['seconds']:.2f} s "
+                            f"({len(self.regions.beta_r)}² grid points)")
+
+
+def one_row_store(doc, view, columns: dict, summary):
+    """The one-row store of a map `view` (a `MapView`), holding the node `columns`: a node put
+    into it later is copied into the map and into `summary` (its `Div`) by the page. A root of
+    `doc`, so the server sends the page each node put into it."""
+    from bokeh.models import ColumnDataSource
+
+    store = ColumnDataSource(store_data([columns]))
+    store.js_on_change("data", js("pjx_node(s, 0)", s=view.node_args(store, summary)))
+    doc.add_root(store)
+    return store
 
 
 def _free_port(host: str) -> int:
@@ -288,7 +303,7 @@ def make_server(source: LiveSource, *, host: str = "127.0.0.1", port: int = 0,
     if sweep is not None and sweep not in names:
         raise AtlasError(f"{source.path}: no sweep {sweep!r}; it has {', '.join(names)}")
     sweep = sweep or names[0]
-    engine = Engine(source.spec, grid)
+    regions = LiveRegions(source.spec, grid)
     executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="pendjax-live")
     port = port or _free_port(host)
     origins = {f"{h}:{port}" for h in ("localhost", "127.0.0.1", host)}
@@ -296,12 +311,12 @@ def make_server(source: LiveSource, *, host: str = "127.0.0.1", port: int = 0,
         origins |= {f"{socket.gethostname()}:{port}", f"{socket.getfqdn()}:{port}"}
     first: dict = {}  # the first map of every page, computed below (before any page is served)
     app = Application(FunctionHandler(
-        lambda doc: Session(doc, source, engine, executor, sweep, first)))
+        lambda doc: Session(doc, source, regions, executor, sweep, first)))
     server = Server({"/": app}, address=host, port=port, allow_websocket_origin=sorted(origins))
     if log is not None:
         log(f"pendjax: compiling the live explorer's region program ({grid} × {grid} grid; a "
             "minute or more on a first run, seconds once the compile cache holds it)…")
-    first.update(engine.columns(initial_condition(source.spec.sweep(sweep)),
+    first.update(regions.columns(initial_condition(source.spec.sweep(sweep)),
                                 {"sweep": sweep, "seq": 0}))
     return server
 
