@@ -153,7 +153,7 @@ def test_a_short_horizon_atlas_answers_undecided_where_its_data_are(short):
         for name in f.sweeps:
             s = f[name]
             labels = s.read("labels").reshape(s.size, *s.read("labels").shape[-2:])
-            # the extended horizon (RegionOptions.extend = 64 x T) still decides most points
+            # the extended horizon (LabelOptions.extend = 64 x T) still decides most points
             assert np.mean(labels == Outcome.UNDECIDED) > 0.15
             B, R = np.meshgrid(s.axis("beta_r"), s.axis("r"), indexing="ij")
             idx = np.unravel_index(np.arange(s.size), s.shape)
