@@ -21,6 +21,7 @@ import pendjax as pj
 from pendjax.atlas import build as atlas_build
 from pendjax.atlas import store
 from pendjax.atlas.errors import SpecError
+from pendjax.atlas.executors import InProcessExecutor, ProcessExecutor, WorkerLost
 from pendjax.atlas.spec import load_spec, parse_spec
 from pendjax.cli import main
 
@@ -201,10 +202,10 @@ def test_dask_build_equals_local_build(small, tmp_path, jax_cache):
 
 
 def test_side_process_build_equals_one_process_build(tiny, tmp_path):
-    """The δ_c chunks computed in `LocalExecutor`'s spawned side process (one CPU device, where
+    """The δ_c chunks computed in a spawned side process (`ProcessExecutor`: one CPU device, where
     this process has two) give the file of the one-process build, bit for bit."""
     out = tmp_path / "side.h5"
-    executor = atlas_build.LocalExecutor(side_process=True)
+    executor = atlas_build.local_executors(side_process=True)
     report = atlas_build.build_atlas(TINY, out, executor=executor, progress=False)
     assert report.conditions == 4 + 3
     assert_same_contents(out, tiny)
@@ -214,8 +215,8 @@ def test_side_process_build_equals_one_process_build(tiny, tmp_path):
 def test_side_process_stops_with_its_caller_and_passes_its_errors_on():
     spec = load_spec(TINY)
     critical = [t for t in atlas_build.chunk_tasks(spec) if t.job == "critical"]
-    executor = atlas_build.LocalExecutor(side_process=True)
-    results = executor.imap(spec.bundle(), critical)
+    executor = ProcessExecutor()
+    results = executor.imap(atlas_build.run_task, spec.bundle(), critical)
     task, arrays = next(results)
     assert task is critical[0] and set(arrays) == {"delta_c", "delta_c_neg", "delta_c_reason",
                                                    "delta_c_neg_reason"}
@@ -224,7 +225,7 @@ def test_side_process_stops_with_its_caller_and_passes_its_errors_on():
     assert not multiprocessing.active_children()    # stops the side process
     wrong = dataclasses.replace(critical[0], sweep="no_such_sweep")
     with pytest.raises(SpecError, match="no sweep 'no_such_sweep'"):
-        list(executor.imap(spec.bundle(), [wrong]))
+        list(executor.imap(atlas_build.run_task, spec.bundle(), [wrong]))
     assert not multiprocessing.active_children()
 
 
@@ -237,19 +238,61 @@ def test_cli_plots_fig6_surfaces_as_png(tiny, tmp_path, capsys):
     assert "no sweep 'nope'; it has delta, slip" in capsys.readouterr().err
 
 
-def test_a_side_process_that_dies_is_an_atlas_error_not_a_hang():
+def kill_the_side_process():
+    """Kill this process's children as soon as one exists (its imports and compiling take
+    seconds)."""
+    while not (children := multiprocessing.active_children()):
+        time.sleep(0.02)
+    for child in children:
+        child.kill()
+
+
+def test_a_side_process_that_dies_is_an_error_not_a_hang(tmp_path):
     spec = load_spec(TINY)
     critical = [t for t in atlas_build.chunk_tasks(spec) if t.job == "critical"]
-    results = atlas_build.LocalExecutor(side_process=True).imap(spec.bundle(), critical)
-
-    def kill_the_side_process():  # as soon as it exists: its imports and compiling take seconds
-        while not (children := multiprocessing.active_children()):
-            time.sleep(0.02)
-        for child in children:
-            child.kill()
-
+    results = ProcessExecutor().imap(atlas_build.run_task, spec.bundle(), critical)
     threading.Thread(target=kill_the_side_process, daemon=True).start()
-    with pytest.raises(store.AtlasError, match="side process ended abruptly.*--resume"):
+    with pytest.raises(WorkerLost, match="side process ended abruptly"):
         list(results)
     assert not multiprocessing.active_children()
+    # in a build: one error naming --resume, the file kept for it
+    out = tmp_path / "lost.h5"
+    threading.Thread(target=kill_the_side_process, daemon=True).start()
+    with pytest.raises(store.AtlasError, match="side process ended abruptly.*--resume"):
+        atlas_build.build_atlas(spec, out, executor={"critical": ProcessExecutor()},
+                                progress=False)
+    assert not multiprocessing.active_children() and atlas_build.part_path(out).exists()
 
+
+class Recording:
+    """An executor that runs its tasks here and records each task (and the calling thread) as
+    its function starts, with what `look()` says then."""
+
+    def __init__(self, look=lambda: None):
+        self.calls, self.look = [], look
+
+    def imap(self, fn, bundle, tasks):
+        def recorded(bundle, task):
+            self.calls.append((task, threading.get_ident(), self.look()))
+            return fn(bundle, task)
+
+        return InProcessExecutor().imap(recorded, bundle, tasks)
+
+
+def test_the_build_routes_each_job_to_its_executor_and_lays_the_file_out_first(tiny, tmp_path):
+    """A job the routes name runs on its executor, the others in this process; the `.part` file
+    is laid out (nothing done) before the first chunk computes; the in-process work runs on the
+    caller's thread (no thread left computing when a build stops); the file is the same."""
+    out = tmp_path / "routed.h5"
+    part = atlas_build.part_path(out)
+    critical = Recording()
+    report = atlas_build.build_atlas(TINY, out, executor={"critical": critical}, progress=False)
+    assert [task.job for task, _, _ in critical.calls] == ["critical"] * 2   # 3 points, chunks of 2
+    assert sum(task.size for task, _, _ in critical.calls) == report.delta_c == 3
+    assert_same_contents(out, tiny)
+    everything = Recording(look=lambda: store.progress(part) if part.exists() else None)
+    atlas_build.build_atlas(TINY, out, executor=everything, overwrite=True, progress=False)
+    assert sorted(task.job for task, _, _ in everything.calls) == ["critical"] * 2 + ["region"] * 2
+    assert everything.calls[0][2] == (0, 7)   # laid out, 0 of 7 conditions written
+    assert {thread for _, thread, _ in everything.calls} == {threading.get_ident()}
+    assert_same_contents(out, tiny)

@@ -6,26 +6,29 @@ Each sweep has two jobs: `region` (the stable region of every condition of the s
 cut into chunks of `numerics.chunk` at fixed boundaries; the last chunk is padded by repeating its
 last condition, so every chunk has one shape and each job's programs compile once for the whole
 build (both δ_c sides share one program: the side is traced), and a chunk computes the same bits
-whether it runs first, after a resume or on a Dask worker. Results go to `<out>.part` chunk by
-chunk; the file is renamed to `<out>` when every chunk is written.
+whether it runs first, after a resume or on a Dask worker. The build routes each job's chunks
+to an executor (`pendjax.atlas.executors`: in this process, a side process, Dask), which only runs
+them and hands back their arrays; this process alone writes them to `<out>.part`, chunk by chunk
+as they come, laid out up front from the sizes the options fix (`sizes`); the file is renamed to
+`<out>` when every chunk is written.
 """
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import functools
 import json
 import pathlib
 import sys
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Mapping
 
 import numpy as np
 
 from . import store
 from .. import budget
 from .. import conventions as cv
+from .executors import Executor, InProcessExecutor, ProcessExecutor, Results, WorkerLost, merged
 from .spec import AtlasSpec, Sweep, load_spec, spec_from_bundle
 
 
@@ -97,8 +100,8 @@ def jobs(spec: AtlasSpec) -> tuple[str, ...]:
 
 def chunk_tasks(spec: AtlasSpec, pending=None) -> list[Task]:
     """All chunks, or those holding a pending index (`pending(sweep, job)` → flat indices): the
-    first chunk of every job first (with a side process or `LocalExecutor(threads=2)` their
-    programs compile side by side), then the others job by job, sweep by sweep."""
+    first chunk of every job first (with the δ_c job in a side process their programs compile
+    side by side), then the others job by job, sweep by sweep."""
     size = spec.numerics.chunk
     out = []
     for job in jobs(spec):
@@ -208,80 +211,10 @@ def run_task(bundle: str, task: Task) -> dict[str, np.ndarray]:
     return {k: np.asarray(v)[: task.size] for k, v in fn(spec, model, cond).items()}
 
 
-@functools.cache
-def _worker_cache() -> None:
-    """Switch the persistent compilation cache on in a worker process, once: each call scans the
-    cache directory under its lock (10 ms per call with 1 000 files)."""
-    from ..cache import enable_compilation_cache
-
-    enable_compilation_cache()
-
-
-def worker_run(bundle: str, task: Task) -> dict[str, np.ndarray]:
-    """`run_task` in a worker process (a Dask worker, or `LocalExecutor`'s side process): enables
-    the persistent compilation cache there (`pendjax.cache`, so workers share compiled programs)
-    at its first task, and x64 if the spec asks for float64."""
-    import jax
-
-    _worker_cache()
-    if spec_from_bundle(bundle).numerics.dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
-    return run_task(bundle, task)
-
-
-PARENT_POLL_S = 0.2
-"""How often a side process looks whether its parent still lives, seconds (where no parent-death
-signal is available, or it was set after the parent died)."""
-
-
-def _side_process_init(parent: int) -> None:
-    """Set up a side process of the process `parent` (its pid): Ctrl-C is left to the parent,
-    which stops it (no second traceback), and it dies with its parent however the parent ends
-    (SIGKILL included), so it never holds the build's stdout/stderr or memory as an orphan.
-
-    On Linux the kernel sends it SIGKILL when the thread that started it ends (`PR_SET_PDEATHSIG`;
-    `LocalExecutor.imap`'s caller, for the whole build); everywhere, a daemon thread ends it once
-    its parent pid changes (it was reparented: the parent is gone), which also covers a parent
-    that died before the signal was set."""
-    import signal
-    import threading
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent()
-    threading.Thread(target=_watch_parent, args=(parent,), name="pendjax-watch-parent",
-                     daemon=True).start()
-
-
-def _die_with_parent() -> None:
-    """Ask Linux to SIGKILL this process when its parent thread ends (a no-op elsewhere)."""
-    import ctypes
-    import signal
-
-    if not sys.platform.startswith("linux"):
-        return
-    pr_set_pdeathsig = 1  # <linux/prctl.h>
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(pr_set_pdeathsig, int(signal.SIGKILL), 0, 0, 0)
-    except (OSError, AttributeError):  # no prctl: the watching thread still ends it
-        pass
-
-
-def _watch_parent(parent: int) -> None:
-    """End this process as soon as its parent is no longer `parent` (polled every
-    `PARENT_POLL_S`)."""
-    import os
-
-    while os.getppid() == parent:
-        time.sleep(PARENT_POLL_S)
-    os._exit(1)
-
-
 def side_process_wanted() -> bool:
-    """Whether `pendjax atlas build` runs the δ_c job in a side process
-    (`LocalExecutor(side_process=True)`): yes unless `PENDJAX_SIDE_PROCESS` is off (`off`,
-    `false`, `no`, `0`, `none`, empty; `on`, `true`, `yes`, `1` keep it). Raises `AtlasError`
-    for any other value, naming it."""
+    """Whether `pendjax atlas build` runs the δ_c job in a side process (`local_executors`):
+    yes unless `PENDJAX_SIDE_PROCESS` is off (`off`, `false`, `no`, `0`, `none`, empty; `on`,
+    `true`, `yes`, `1` keep it). Raises `AtlasError` for any other value, naming it."""
     from .._env import flag
 
     try:
@@ -290,84 +223,29 @@ def side_process_wanted() -> bool:
         raise store.AtlasError(str(err)) from None
 
 
-class LocalExecutor:
-    """Runs the chunks on this machine, yielding each result as it is ready.
+def local_executors(side_process: bool) -> dict[str, Executor]:
+    """Where a build on this machine runs each job (`build_atlas`'s `executor`): the region job
+    in this process; the δ_c job in a side process where `side_process` (`ProcessExecutor`: the
+    two jobs compile and compute side by side from the first chunk), else here too, in the
+    order of `chunk_tasks`."""
+    here = InProcessExecutor()
+    return {"region": here, "critical": ProcessExecutor() if side_process else here}
 
-    - `threads`: the region chunks (and δ_c chunks without a side process) run in this process,
-      `threads` at a time, in order; one more chunk is queued than there are threads, so the
-      next chunk computes while the caller writes the one yielded. The default is one thread: with
-      two, programs compile side by side in one process, and a CI run crashed with SIGSEGV while
-      one thread lowered the δ_c program and the other compiled a region program (JAX 0.10.2,
-      XLA:CPU), so it is opt-in until that is understood.
-    - `side_process`: the δ_c chunks run in one spawned worker process (`worker_run`, as on a
-      Dask worker: one CPU device, the same bits), all queued at the start, so the two jobs
-      compile and compute side by side in separate processes from the first chunk. The caller
-      stays the single writer. A caller that stops early stops the process, and it dies with
-      this process however that ends (`_side_process_init`).
-    """
 
-    def __init__(self, threads: int = 1, side_process: bool = False):
-        self.threads = max(1, threads)
-        self.side_process = side_process
-
-    def imap(self, bundle: str, tasks: Iterable[Task]) -> Iterator[tuple[Task, dict]]:
-        import multiprocessing
-        import os
-        from concurrent.futures import ProcessPoolExecutor
-        from concurrent.futures.process import BrokenProcessPool
-
-        tasks = list(tasks)
-        aside = [t for t in tasks if self.side_process and t.job == "critical"]
-        if not aside:
-            yield from self._in_process(bundle, tasks)
-            return
-        here = [t for t in tasks if t.job != "critical"]
-        # not multiprocessing.Pool: it waits forever for the task of a worker that died
-        pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), _side_process_init,
-                                   (os.getpid(),))
-        waiting = collections.deque()
-        try:
-            waiting.extend((t, pool.submit(worker_run, bundle, t)) for t in aside)
-
-            def side_results(wait: bool):
-                while waiting and (wait or waiting[0][1].done()):
-                    task, pending = waiting.popleft()
-                    try:
-                        result = pending.result()
-                    except BrokenProcessPool:
-                        raise store.AtlasError(
-                            "the δ_c side process ended abruptly (killed, or crashed); the chunks "
-                            "written so far are kept: continue with --resume (PENDJAX_SIDE_PROCESS"
-                            "=off builds in one process)") from None
-                    yield task, result
-
-            for result in self._in_process(bundle, here):
-                yield result
-                yield from side_results(wait=False)
-            yield from side_results(wait=True)
-        finally:
-            if waiting:  # stopped early: do not wait for the running chunk (no public call stops
-                # a running task before Python 3.14's terminate_workers)
-                for process in list((pool._processes or {}).values()):
-                    process.terminate()
-            pool.shutdown(wait=True, cancel_futures=True)
-
-    def _in_process(self, bundle: str, tasks: list[Task]) -> Iterator[tuple[Task, dict]]:
-        from concurrent.futures import ThreadPoolExecutor
-
-        pool = ThreadPoolExecutor(self.threads)
-        try:
-            running = collections.deque()
-            for task in tasks:
-                running.append((task, pool.submit(run_task, bundle, task)))
-                if len(running) > self.threads:
-                    done, fut = running.popleft()
-                    yield done, fut.result()
-            while running:
-                done, fut = running.popleft()
-                yield done, fut.result()
-        finally:  # a caller that stops early does not wait for the queued chunk
-            pool.shutdown(cancel_futures=True)
+def _streams(executor, bundle: str, tasks: list[Task]) -> list[Results]:
+    """One result stream per executor of `executor` (an `Executor` for every job, or job →
+    `Executor`; a job it does not name runs in this process), over its tasks in their order,
+    the executors in the order their first task comes."""
+    if executor is None or isinstance(executor, Mapping):
+        route = executor or {}
+    else:
+        route = {t.job: executor for t in tasks}
+    here = InProcessExecutor()
+    batches: dict[int, tuple[Executor, list[Task]]] = {}
+    for task in tasks:
+        runner = route.get(task.job, here)
+        batches.setdefault(id(runner), (runner, []))[1].append(task)
+    return [runner.imap(run_task, bundle, batch) for runner, batch in batches.values()]
 
 
 # -- the job ---------------------------------------------------------------------------------------
@@ -434,7 +312,9 @@ def build_atlas(spec, out, *, resume: bool = False, overwrite: bool = False, exe
       `.part` that holds no chunk yet is started afresh, with or without `resume`.
     - `overwrite`: start afresh, discarding `<out>.part`; an existing `<out>` is replaced when
       the new file is complete (until then it stays as it was).
-    - `executor`: where chunks run (`LocalExecutor()` by default; see `cluster.DaskExecutor`).
+    - `executor`: where chunks run: an `Executor` (`pendjax.atlas.executors`) for every job, or
+      a mapping job ("region", "critical") → `Executor` (`local_executors`); a job it does not
+      name, and every job by default, runs in this process (`InProcessExecutor`).
     - `progress`: say on stderr that the programs compile (once, before the first chunk), then
       show a tqdm bar (chunks written of those to compute, rate, ETA).
 
@@ -448,7 +328,6 @@ def build_atlas(spec, out, *, resume: bool = False, overwrite: bool = False, exe
     _check_dtype(spec)
     out = check_build(spec, out)
     part = part_path(out)
-    executor = executor or LocalExecutor()
     with store.OutputLock(out):
         store.temporary_path(part).unlink(missing_ok=True)  # left by a build killed making it
         if overwrite:
@@ -488,6 +367,15 @@ def _resumed_writer(spec: AtlasSpec, out, part: pathlib.Path, resume: bool):
     return store.AtlasWriter.resume(part, spec_sha256=spec.sha256)
 
 
+def sizes(spec: AtlasSpec) -> tuple[int, int]:
+    """(equilibrium slots, stored r-intervals per β_r column) of every region result of `spec`,
+    as its options fix them (the search's `EquilibriumOptions.max_points`,
+    `RegionOptions.max_intervals`): the file is laid out before any chunk is computed."""
+    from ..options import EquilibriumOptions
+
+    return EquilibriumOptions().max_points, spec.numerics.region.max_intervals
+
+
 def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
     from .._progress import compile_note, progress_bar
     from ..region import REASON_ORDER
@@ -497,37 +385,32 @@ def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
     points = integrated = 0
     reasons = np.zeros(len(REASON_ORDER), np.int64)
     start = time.perf_counter()
+    bundle = spec.bundle()
+    if writer is None:
+        slots, intervals = sizes(spec)
+        writer = store.AtlasWriter.create(part, layouts(spec, slots), spec_text=spec.text,
+                                          spec_sha256=spec.sha256, intervals=intervals,
+                                          title=spec.title, model=prepared(bundle)[1],
+                                          attrs={"spec_source": spec.source,
+                                                 "tire_files": json.dumps(tire_files(spec))})
     if progress and tasks:  # the first chunks compile: minutes without a word otherwise
         print(f"pendjax: {compile_note()}", file=sys.stderr, flush=True)
     bar = progress_bar(len(tasks), progress, f"atlas {out.name}", unit="chunk")
-    bundle = spec.bundle()
     try:
-        held = []  # results that arrive before the file exists (it needs a region result's slots)
         with bar:
-            for task, arrays in executor.imap(bundle, tasks):
-                held.append((task, arrays))
+            for task, arrays in merged(_streams(executor, bundle, tasks)):
                 if task.job == "region":
                     points += task.size * spec.grid.size
                     integrated += int(arrays["integrated"].sum())
                     reasons += arrays["reasons"].sum(0)
-                if writer is None and "eq_kind" in arrays:
-                    slots = arrays["eq_kind"].shape[-1]
-                    writer = store.AtlasWriter.create(part, layouts(spec, slots), spec_text=spec.text,
-                                                      spec_sha256=spec.sha256,
-                                                      intervals=arrays["interval_lo"].shape[-1],
-                                                      title=spec.title, model=prepared(bundle)[1],
-                                                      attrs={"spec_source": spec.source,
-                                                             "tire_files": json.dumps(tire_files(spec))})
-                while writer is not None and held:
-                    done, result = held.pop(0)
-                    writer.write(done.sweep, done.job, done.index[: done.size], result)
-                    bar.set_postfix_str(f"{done.sweep}/{done.job}", refresh=False)
-                    bar.update(1)
-        if writer is None:  # nothing was pending and no file exists: an empty spec cannot happen
-            raise store.AtlasError(f"{part}: no chunk was computed")
+                writer.write(task.sweep, task.job, task.index[: task.size], arrays)
+                bar.set_postfix_str(f"{task.sweep}/{task.job}", refresh=False)
+                bar.update(1)
         path = writer.finish(out)
+    except WorkerLost as err:
+        raise store.AtlasError(f"{err}; the chunks written so far are kept: continue with "
+                               "--resume (PENDJAX_SIDE_PROCESS=off builds in one process)") from None
     finally:
-        if writer is not None:
-            writer.close()
+        writer.close()
     return BuildReport(path, total, time.perf_counter() - start, points, integrated,
                        dict(zip(REASON_ORDER, reasons.tolist())), delta_c)

@@ -1,7 +1,7 @@
 """Atlas chunks on a Dask distributed cluster: workers compute and return arrays, the client writes.
 
 A worker gets the spec bundle (`AtlasSpec.bundle()`: the spec text and its .tir files) and one
-`build.Task`, parses the spec once per process, and returns the chunk's numpy arrays; it runs
+`build.Task`, is set up once (`worker.call`), and returns the chunk's numpy arrays; it runs
 exactly the code of a local build on the same padded chunk shape, so the file is bit-identical to
 a local build. The client stays the single writer of the `.part` file.
 """
@@ -9,44 +9,34 @@ a local build. The client stays the single writer of the `.part` file.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable
 
-from .build import Task, worker_run
+from . import worker
+from .executors import Results, Submitted
 
 
 class DaskExecutor:
-    """Runs chunks on the workers of a `distributed.Client`, keeping `in_flight` of them queued
-    (default: two per worker thread) and yielding results as they complete."""
+    """Runs chunks on the workers of a `distributed.Client` (`worker.call`), keeping `in_flight`
+    of them submitted (default: two per worker thread) and yielding results as they complete."""
 
     def __init__(self, client, in_flight: int | None = None):
         self.client = client
         threads = sum(client.nthreads().values()) or 1
         self.in_flight = in_flight or 2 * threads
 
-    def imap(self, bundle: str, tasks: Iterable[Task]) -> Iterator[tuple[Task, dict]]:
-        from distributed import as_completed
+    def imap(self, fn: Callable, bundle: str, tasks: Iterable) -> Results:
+        from distributed import wait
 
-        tasks = iter(tasks)
-        owner = {}
+        def result(future):
+            try:
+                return future.result()
+            finally:
+                future.release()
 
-        def submit():
-            task = next(tasks, None)
-            if task is None:
-                return None
-            fut = self.client.submit(worker_run, bundle, task, pure=False)
-            owner[fut.key] = task
-            return fut
-
-        first = [f for f in (submit() for _ in range(self.in_flight)) if f is not None]
-        queue = as_completed(first)
-        for fut in queue:
-            result = fut.result()
-            task = owner.pop(fut.key)
-            fut.release()
-            nxt = submit()
-            if nxt is not None:
-                queue.add(nxt)
-            yield task, result
+        return Submitted(tasks, self.in_flight,
+                         lambda task: self.client.submit(worker.call, fn, bundle, task, pure=False),
+                         lambda futures: wait(futures, return_when="FIRST_COMPLETED"), result,
+                         lambda running: running and self.client.cancel(running))
 
 
 @contextlib.contextmanager
