@@ -299,7 +299,7 @@ class region_area(AbstractQuantity):  # noqa: N801
         return stable_region(model, cond, options=self.options)
 
     def __call__(self, model, cond):
-        return self.region(model, cond).area
+        return self.region(model, cond).summary.area
 
     def prepare(self, model, cond) -> AbstractQuantity:
         return AreaWithLabels(self.options, self.region(model, cond).stable)
