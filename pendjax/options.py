@@ -279,7 +279,7 @@ class RegionOptions(eqx.Module):
       implies (static); the re-check of "mixed" always uses the library functions.
     - `escape`: factors by which the window is enlarged (β_r, r) to the escape box (read by the
       prepare program and the queue).
-    - `max_intervals`: stable r-intervals kept per β_r column in `Region.intervals` (static).
+    - `max_intervals`: stable r-intervals kept per β_r column in `Region.summary.intervals` (static).
     - `prepare`: `PrepareOptions` (step, horizon, certificates, equilibrium scan, separatrices).
     - `queue`: `QueueOptions` (lanes, steps per check, groups, margin).
     - `label`: `LabelOptions` (refinement stride, guard, horizon extension, queue call sizes).
