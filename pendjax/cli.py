@@ -326,6 +326,7 @@ def run_query(args) -> int:
 
     from .atlas.lookup import Label, Lookup
     from .atlas.report import query_json
+    from .atlas.samples import read_samples
 
     scale = {k: (math.pi / 180 if args.deg and k in ANGULAR else 1.0) for k in QUERY_ARGS}
     flags = {k: getattr(args, k) for k in QUERY_ARGS if getattr(args, k) is not None}
@@ -348,7 +349,7 @@ def run_query(args) -> int:
                 print(f"{answer.label.name} margin {answer.margin:+.6g} rad/s ({answer.where()})")
             return 0
         reserved = {*ANSWER_COLUMNS, *query_json(0, 0.0, "", {}, condition={})}
-        header, rows, values = read_samples(args.csv, reserved)
+        header, rows, values = read_samples(args.csv, QUERY_ARGS, reserved)
         unread = [c for c in header if c not in QUERY_ARGS]
         if unread:
             print(f"pendjax: note: {args.csv}: column(s) {', '.join(unread)} are not query "
@@ -382,66 +383,6 @@ def run_query(args) -> int:
         if args.out:
             out.close()
     return 0
-
-
-def read_samples(path: pathlib.Path, reserved=frozenset()):
-    """(header, rows, query column → float64 values) of a CSV file of queries.
-
-    The header names each column once (a UTF-8 byte-order mark, as spreadsheet programs write,
-    and blanks around names are dropped), beta_r and r among them; columns named as
-    `QUERY_ARGS` are read, the others (a time, a note) are kept as text, but none may take a
-    name in `reserved` (the output's). Every row has one cell per column; a query cell is a
-    finite number, or empty or "nan" (a missing value: the query is labelled INVALID); blank
-    lines are skipped. Raises `CliError` naming the file, the line and the column otherwise.
-    """
-    import csv
-
-    import numpy as np
-
-    try:
-        f = open(path, newline="", encoding="utf-8-sig")
-    except OSError as err:
-        raise CliError(f"--csv {path}: cannot read it: {err.strerror or err}") from None
-    with f:
-        reader = csv.reader(f)
-        try:
-            lines = [(reader.line_num, row) for row in reader if row]
-        except UnicodeDecodeError as err:
-            raise CliError(f"{path}: not UTF-8 text ({err}); save it as UTF-8 CSV") from None
-        except csv.Error as err:
-            raise CliError(f"{path} line {reader.line_num}: not CSV ({err})") from None
-    if not lines:
-        raise CliError(f"{path}: empty; the first line names the columns ({', '.join(QUERY_ARGS)})")
-    (_, header), rows = lines[0], lines[1:]
-    header = [c.strip() for c in header]
-    for k, c in enumerate(header):
-        if c in header[:k]:
-            raise CliError(f"{path} line 1: column {c!r} appears twice")
-        if c in reserved:
-            raise CliError(f"{path} line 1: column {c!r} is a name the output adds; rename it")
-    missing = [c for c in ("beta_r", "r") if c not in header]
-    if missing:
-        raise CliError(f"{path} line 1: no column {missing[0]!r}; beta_r and r are required")
-    read = {k: c for k, c in enumerate(header) if c in QUERY_ARGS}
-    values = {c: np.full(len(rows), np.nan) for c in read.values()}
-    for i, (number, row) in enumerate(rows):
-        if len(row) != len(header):
-            where = (f"column {header[len(row)]} has no value" if len(row) < len(header) else
-                     f"field {len(header) + 1} has no column")
-            raise CliError(f"{path} line {number}: {len(row)} field(s), the header has "
-                           f"{len(header)} ({', '.join(header)}): {where}")
-        for k, c in read.items():
-            text = row[k].strip()
-            try:
-                x = float(text) if text else math.nan
-            except ValueError:
-                raise CliError(f"{path} line {number}, column {c}: {row[k]!r} is not a "
-                               "number") from None
-            if math.isinf(x):
-                raise CliError(f"{path} line {number}, column {c}: {row[k]!r} is not a "
-                               "finite number")
-            values[c][i] = x
-    return header, [row for _, row in rows], values
 
 
 # -- atlas explore ---------------------------------------------------------------------------------
@@ -589,6 +530,7 @@ def main(argv=None) -> int:
 def _run(args) -> int:
     """Run the parsed command `args`: errors a user can cause become one line, never a traceback."""
     from .atlas.errors import AtlasError, SpecError
+    from .atlas.samples import SamplesError
     from .budget import BudgetError
     from .cache import enable_compilation_cache
 
@@ -600,7 +542,7 @@ def _run(args) -> int:
         return EXIT_USAGE
     try:
         return args.func(args) or 0
-    except (AtlasError, SpecError, BudgetError, CliError) as err:
+    except (AtlasError, SpecError, SamplesError, BudgetError, CliError) as err:
         _error(str(err))
         return EXIT_USAGE
     except OSError as err:  # a file the user named cannot be read or written
