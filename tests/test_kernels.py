@@ -50,7 +50,7 @@ def test_prepare_and_summary_kernels_fuse_into_one_program_that_reproduces_stabl
 
     summary = fused(model, flat, region.labels)
     for name in ("r_lo", "r_hi", "area", "counts", "intervals", "n_intervals"):
-        np.testing.assert_allclose(np.asarray(getattr(summary, name)), np.asarray(getattr(region, name)),
+        np.testing.assert_allclose(np.asarray(getattr(summary, name)), np.asarray(getattr(region.summary, name)),
                                    rtol=1e-12, atol=1e-14, err_msg=name)
     np.testing.assert_array_equal(np.asarray(summary.unexplained), np.asarray(region.summary.unexplained))
 

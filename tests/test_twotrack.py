@@ -56,7 +56,10 @@ def test_reduces_to_the_single_track_model_for_a_narrow_car_without_cg_height(sl
     rng = np.random.default_rng(1)
     states = [(20.0, rng.uniform(-2, 2), rng.uniform(-0.5, 0.5), rng.uniform(-0.1, 0.1))
               for _ in range(5)]
-    sig = _compare_with_single_track(explorer(T=1e-6, h=0.0), states, slips)
+    # the limit T → 0 lies outside the physical range of a track (≥ 1 mm, PHYSICAL_BOUNDS):
+    # the vehicle is built valid and its track narrowed afterwards, for this limit only
+    narrow = eqx.tree_at(lambda v: v.T, explorer(h=0.0), 1e-6)
+    sig = _compare_with_single_track(narrow, states, slips)
     np.testing.assert_allclose(sig.load_shift, 0.0, atol=1e-15)
 
 
