@@ -114,18 +114,14 @@ def run_build(args) -> int:
     import threading
 
     from .atlas import build_atlas, load_spec
-    from .atlas.build import check_build, local_executors, part_path, side_process_wanted
-    from .atlas.store import LOCK_SUFFIX
+    from .atlas.build import check_build, local_executors, side_process_wanted
     from .atlas.worker import use_spec_dtype
     from .cache import use_host_cores
 
     use_host_cores()  # one JAX CPU device per core: the work queue is sharded over them
     spec = load_spec(args.spec)
     use_spec_dtype(spec)
-    out = check_build(spec, args.output or args.spec.with_suffix(".h5"))
-    tires = [pathlib.Path(spec.source).parent / name for name in spec.tire_files]
-    for path in (out, part_path(out), out.with_name(out.name + LOCK_SUFFIX)):
-        _output(path, "-o", args.spec, *tires)  # the atlas, its .part and its lock spare the inputs
+    out = check_build(spec, args.output or args.spec.with_suffix(".h5"))  # spares its inputs
     with contextlib.ExitStack() as stack:
         if threading.current_thread() is threading.main_thread():  # where Python runs handlers
             stack.callback(signal.signal, signal.SIGTERM, signal.signal(signal.SIGTERM, _interrupt))

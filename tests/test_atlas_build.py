@@ -296,3 +296,19 @@ def test_the_build_routes_each_job_to_its_executor_and_lays_the_file_out_first(t
     assert everything.calls[0][2] == (0, 7)   # laid out, 0 of 7 conditions written
     assert {thread for _, thread, _ in everything.calls} == {threading.get_ident()}
     assert_same_contents(out, tiny)
+
+
+def test_check_build_spares_every_input_from_python_too(tmp_path):
+    """`build_atlas`'s own check (not only the CLI's): an output whose file, `.part` or lock is
+    the spec or one of its .tir files, by any name, is refused before any work."""
+    tir = pathlib.Path(__file__).parent / "data" / "tir" / "externdata_sample.tir"
+    (tmp_path / "front.tir").write_bytes(tir.read_bytes())
+    (tmp_path / "car.toml").write_text('[vehicle]\nm = 2000.0\nIz = 3500.0\nlf = 1.3\nlr = 1.5\n\n'
+                                       '[tires.front]\ntir = "front.tir"\n\n[sweep.d]\ndelta = [0.0, 0.02]\n')
+    spec = load_spec(tmp_path / "car.toml")
+    (tmp_path / "link.h5").hardlink_to(tmp_path / "front.tir")
+    (tmp_path / "locked.h5.lock").hardlink_to(tmp_path / "car.toml")
+    for out, given in (("front.tir", "front.tir"), ("link.h5", "front.tir"), ("locked.h5", "car.toml")):
+        with pytest.raises(store.AtlasError, match=f"is the input .*{given}"):
+            atlas_build.check_build(spec, tmp_path / out)
+    assert atlas_build.check_build(spec, tmp_path / "car.h5") == tmp_path / "car.h5"

@@ -280,9 +280,10 @@ def is_current(spec, out) -> bool:
 def check_build(spec: AtlasSpec, out) -> pathlib.Path:
     """Refuse, before any work, a build that cannot succeed; returns `out` as a `Path`.
 
-    Raises `AtlasError` for an output that is a folder, lies in a missing folder or is the spec
-    file itself (or whose `.part` would be), and `budget.BudgetError` where the spec's estimate
-    (`AtlasSpec.estimate`) exceeds the memory or job limits (`pendjax.budget`).
+    Raises `AtlasError` for an output that is a folder, lies in a missing folder, or whose file,
+    `.part` or lock (deleted at the end) is one of the build's inputs by any name (the spec, its
+    .tir files; a symbolic or hard link counts), and `budget.BudgetError` where the spec's
+    estimate (`AtlasSpec.estimate`) exceeds the memory or job limits (`pendjax.budget`).
     """
     out = pathlib.Path(out)
     if out.is_dir():
@@ -292,11 +293,14 @@ def check_build(spec: AtlasSpec, out) -> pathlib.Path:
         raise store.AtlasError(f"{out}: the folder {out.parent} does not exist; create it first or "
                                "choose another output")
     source = pathlib.Path(spec.source)
-    for path in (out, part_path(out)):
-        if source.is_file() and path.exists() and path.samefile(source):
-            raise store.AtlasError(f"{path}: is the spec file {spec.source}; the build would "
-                                   "replace it: choose another output (default: the spec with "
-                                   "the suffix .h5)")
+    inputs = [(source, "it is the spec file")] + [
+        (source.parent / name, "a tire file the spec names") for name in spec.tire_files]
+    for path in (out, part_path(out), out.with_name(out.name + store.LOCK_SUFFIX)):
+        for given, what in inputs:
+            if given.is_file() and path.exists() and path.samefile(given):
+                raise store.AtlasError(f"{path}: is the input {given} ({what}); the build would "
+                                       "replace or delete it: choose another output (default: "
+                                       "the spec with the suffix .h5)")
     budget.check(spec.estimate())
     return out
 
