@@ -156,25 +156,13 @@ def test_killed_build_resumes_to_the_same_file(small, tmp_path, jax_cache):
     spec, ref = small
     out = tmp_path / "killed.h5"
     part = atlas_build.part_path(out)
-    proc = subprocess.Popen([sys.executable, "-m", "pendjax.cli", "atlas", "build", str(spec), "-o",
-                             str(out), "-q"], cwd=ROOT, env=jax_cache,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    done, total = 0, 10  # 8 steering + 2 slip conditions
-    try:
-        while proc.poll() is None:
-            if part.exists():
-                try:
-                    done, total = store.progress(part)
-                except store.AtlasError:  # caught mid-write: look again
-                    time.sleep(0.02)
-                    continue
-                if done >= 2:
-                    os.kill(proc.pid, signal.SIGKILL)
-                    break
-            time.sleep(0.02)
-    finally:
-        proc.wait()
-    assert proc.returncode == -signal.SIGKILL, "the build finished before it could be killed"
+    # the build SIGKILLs itself right after its second chunk is written (tests/faults.py), so the
+    # kill lands mid-build however fast this machine is
+    killed = subprocess.run([sys.executable, str(ROOT / "tests" / "faults.py"), "chunk:2", "atlas",
+                             "build", str(spec), "-o", str(out), "-q"], cwd=ROOT, env=jax_cache,
+                            capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    done, total = store.progress(part)
     assert 2 <= done < total and not out.exists()
     # the interrupted file is refused, by the reader and by `atlas info`
     with pytest.raises(store.AtlasError, match=r"incomplete atlas \(\d of 10 conditions written"):
