@@ -18,6 +18,7 @@ import sys
 import warnings
 
 from . import conventions as cv
+from ._outputs import same_file
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -67,13 +68,13 @@ def _output(path: pathlib.Path, flag: str, *inputs: pathlib.Path,
             makes_folder: bool = False) -> pathlib.Path:
     """`path` if a file can be written there: not a folder, in a folder that exists (unless the
     command `makes_folder`), not one of the command's `inputs` by any name (a symbolic or hard
-    link to one counts: `os.path.samefile`); else `CliError` naming `flag`."""
+    link to one counts: `_outputs.same_file`); else `CliError` naming `flag`."""
     if path.is_dir():
         raise CliError(f"{flag} {path}: is a folder; give a file name")
     if not makes_folder and not path.parent.is_dir():
         raise CliError(f"{flag} {path}: the folder {path.parent} does not exist; create it first")
     for source in inputs:
-        if source is not None and path.exists() and source.exists() and path.samefile(source):
+        if source is not None and same_file(path, source):
             raise CliError(f"{flag} {path}: is the input {source}; write the result elsewhere")
     return path
 

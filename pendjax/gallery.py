@@ -18,7 +18,7 @@ import csv
 import os
 import pathlib
 
-from ._figure import atomic_write, write_figure
+from ._outputs import atomic_write, write_figure
 
 SIZES = ("full", "reduced")
 SIZE_VARIABLE = "PENDJAX_SIZE"

@@ -1,8 +1,9 @@
 """Concepts written once (issue 30, item 6): the tracer test, the batch bucket, the load-shift rule's
-words, the figure writer each have one definition; a sweep's varying axes are named `varying`
+words, the output writer and its "is an input" test each have one definition; a sweep's varying axes are named `varying`
 wherever they are meant; a `Region` is its labels, equilibria and three parts (`RegionSummary`,
 `LabelStats`, `Separatrix`), which its repr and `to_xarray` read."""
 
+import os
 import pathlib
 import re
 
@@ -14,6 +15,7 @@ import pytest  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 import pendjax as pj  # noqa: E402
+from pendjax import _outputs  # noqa: E402
 from pendjax.atlas import plot  # noqa: E402
 from pendjax.equilibrium import Equilibria  # noqa: E402
 from pendjax.region import LabelStats, Region, RegionSummary  # noqa: E402
@@ -30,7 +32,8 @@ def _sources() -> dict[str, str]:
     (r"core\.Tracer\b", "_validate.py"),                  # is_traced
     (r"^def _?bucket\(", "budget.py"),                     # the next power of two
     (r"unload an axle", "conventions.py"),                 # load_shift_allowed
-    (r"\.savefig\(", "_figure.py"),                       # write_figure, the one figure writer
+    (r"\.savefig\(", "_outputs.py"),                      # write_figure, the one figure writer
+    (r"\.samefile\(", "_outputs.py"),                     # same_file, the one "is an input" test
     (r"^def save_figure\(", "gallery.py"),                 # the notebooks' name for it
 ])
 def test_a_concept_is_written_in_one_module(pattern, home):
@@ -44,7 +47,7 @@ def atlas(tmp_path_factory):
 
 
 def test_plot_atlas_leaves_no_partial_figure(atlas, tmp_path, monkeypatch):
-    """A figure that fails while it is written leaves no file (the writer is `_figure`'s)."""
+    """A figure that fails while it is written leaves no file (the writer is `_outputs`'s)."""
 
     class Broken(Figure):
         def savefig(self, path, **kw):
@@ -55,6 +58,37 @@ def test_plot_atlas_leaves_no_partial_figure(atlas, tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="render failed"):
         plot.plot_atlas(atlas, output=tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_same_file_sees_every_name_of_a_file(tmp_path):
+    a, other = tmp_path / "a.h5", tmp_path / "b.h5"
+    a.write_bytes(b"x")
+    other.write_bytes(b"x")                             # equal contents, another file
+    (tmp_path / "soft").symlink_to(a)
+    os.link(a, tmp_path / "hard")
+    assert _outputs.same_file(a, tmp_path / "soft") and _outputs.same_file(tmp_path / "hard", a)
+    assert _outputs.same_file(tmp_path / "." / "a.h5", a)
+    assert not _outputs.same_file(a, other)
+    assert not _outputs.same_file(tmp_path / "missing", a) and not _outputs.same_file(a, tmp_path / "x")
+
+
+def test_an_explorer_page_cut_off_while_written_keeps_the_old_page(atlas, tmp_path, monkeypatch):
+    pytest.importorskip("bokeh")
+    from pendjax.explore import page
+
+    out = tmp_path / "page.html"
+    out.write_text("the old page")
+
+    def disk_full(self, text, **kw):                 # half the page written, then the disk is full
+        with open(self, "w", encoding="utf-8") as f:
+            f.write(text[: len(text) // 2])
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(pathlib.Path, "write_text", disk_full)
+    with pytest.raises(OSError, match="No space"):
+        page.write_explorer(atlas, out)
+    monkeypatch.undo()
+    assert out.read_text() == "the old page" and sorted(p.name for p in tmp_path.iterdir()) == ["page.html"]
 
 
 def test_the_varying_axes_of_a_sweep_are_named_varying(atlas):

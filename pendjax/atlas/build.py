@@ -28,6 +28,7 @@ import numpy as np
 from . import store
 from .. import budget
 from .. import conventions as cv
+from .._outputs import same_file
 from .executors import Executor, InProcessExecutor, ProcessExecutor, Results, WorkerLost, merged
 from .spec import AtlasSpec, Sweep, load_spec, spec_from_bundle
 
@@ -297,7 +298,7 @@ def check_build(spec: AtlasSpec, out) -> pathlib.Path:
         (source.parent / name, "a tire file the spec names") for name in spec.tire_files]
     for path in (out, part_path(out), out.with_name(out.name + store.LOCK_SUFFIX)):
         for given, what in inputs:
-            if given.is_file() and path.exists() and path.samefile(given):
+            if given.is_file() and same_file(path, given):
                 raise store.AtlasError(f"{path}: is the input {given} ({what}); the build would "
                                        "replace or delete it: choose another output (default: "
                                        "the spec with the suffix .h5)")

@@ -10,7 +10,7 @@ outside the data and one title:
 - "surface": the paper's pair of 3-D surfaces over (β_r, p) (the top one can hide the bottom one).
 
 `plot_atlas` writes the figures of an atlas file (`pendjax atlas plot`) with
-`pendjax._figure.write_figure`, which picks the format from the suffix (PNG, PDF, SVG). Axes are
+`pendjax._outputs.write_figure`, which picks the format from the suffix (PNG, PDF, SVG). Axes are
 labelled with the symbols and SI units of `pendjax.conventions.AXES`.
 """
 
@@ -20,7 +20,7 @@ import pathlib
 
 import numpy as np
 
-from .._figure import FORMATS, figure_format, write_figure
+from .._outputs import FORMATS, figure_format, same_file, write_figure
 from .._progress import progress_bar
 from ..conventions import AXES, BETA_R, R
 from .errors import AtlasError
@@ -188,7 +188,7 @@ def plot_atlas(path, sweeps=None, *, output=None, fmt: str = "png", style: str =
                                  f"{', '.join('.' + f for f in FORMATS)})")
             targets = [out / f"{path.stem}_{name}.{fmt}" for name in names]
         for target in targets:  # a default name may be the atlas itself by another name (a link)
-            if target.exists() and target.samefile(path):
+            if same_file(target, path):
                 raise AtlasError(f"{target}: is the atlas {path} (a link to it); write the figure "
                                  "elsewhere")
         written = []

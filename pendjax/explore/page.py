@@ -29,6 +29,7 @@ import math
 import pathlib
 
 from .. import conventions as cv
+from .._outputs import atomic_write, same_file
 from ..atlas.errors import AtlasError, SpecError
 from ..atlas.lookup import Lookup
 from ..atlas.spec import read_toml
@@ -154,9 +155,10 @@ def write_explorer(atlas_path, out_path, *, sweep: str | None = None, **budgets)
     from bokeh.resources import INLINE
 
     out = pathlib.Path(out_path)
-    if out.exists() and pathlib.Path(atlas_path).exists() and out.samefile(atlas_path):
+    if same_file(out, atlas_path):
         raise AtlasError(f"{out}: is the atlas {atlas_path}; write the page to another file")
     doc = explorer_document(atlas_path, sweep=sweep, **budgets)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(file_html(doc, resources=INLINE, title=doc.title), encoding="utf-8")
+    page = file_html(doc, resources=INLINE, title=doc.title)
+    atomic_write(out, lambda tmp: pathlib.Path(tmp).write_text(page, encoding="utf-8"))
     return out

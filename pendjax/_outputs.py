@@ -1,7 +1,9 @@
-"""Writing a figure or a table to a file: never a partial file, the figure format from the suffix.
+"""Writing an output file: never a partial file, never over one of the command's inputs.
 
-The one writer of the package's figures: the notebooks' (`pendjax.gallery.save_figure`) and
-`pendjax atlas plot`'s (`pendjax.atlas.plot.plot_atlas`). Standard library only; matplotlib is
+`atomic_write` is the one way the package writes a figure, a table, a notebook or a page
+(`write_figure`: the notebooks' `pendjax.gallery.save_figure` and `pendjax atlas plot`; the
+explorer's page); `same_file` is the one test that an output is an input by another name (the
+CLI's outputs, the atlas build, `atlas plot`, the explorer). Standard library only; matplotlib is
 imported where a figure is closed.
 """
 
@@ -22,6 +24,15 @@ def figure_format(path) -> str:
         raise ValueError(f"{path}: the suffix picks the figure format; use "
                          f"{', '.join('.' + f for f in FORMATS)}")
     return suffix
+
+
+def same_file(a, b) -> bool:
+    """Whether paths `a` and `b` name one existing file (by any name: a symbolic or a hard link
+    counts); False where either does not exist."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def atomic_write(path, write) -> pathlib.Path:
