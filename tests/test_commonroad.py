@@ -6,7 +6,7 @@ import importlib
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_tir_files import mf_combined, mf_pure, slip_ratio
+from pacejka import mf_combined, mf_pure, slip_ratio
 
 import pendjax as pj
 

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from test_atlas_spec import BASE, SWEEP
-from test_tir import MF52, write
+from pacejka import MF52, write_tir
 
 import pendjax as pj
 from helpers import model_a, reference_a
@@ -87,7 +87,7 @@ def test_a_spec_with_absurd_numbers_is_refused_naming_the_key(old, new, match):
 def test_a_tir_file_with_absurd_numbers_is_refused_naming_the_file(tmp_path, old, new, match):
     assert old in MF52
     with pytest.raises(ValueError, match=match):
-        MagicFormula.from_tir(write(tmp_path, MF52.replace(old, new)))
+        MagicFormula.from_tir(write_tir(tmp_path, MF52.replace(old, new)))
 
 
 def test_the_cli_refuses_an_absurd_spec_in_one_line(tmp_path, capsys):

@@ -1,104 +1,23 @@
 """TeimOrbit .tir import: exact parsing, format and side detection, MF 5.2 forces with shifts
-against Pacejka's equations (`test_tir_files.mf_pure`), and errors that name file, section, key
+against Pacejka's equations (`tests/pacejka.py`), and errors that name file, section, key
 and value."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_tir_files import DATA, file_keys, mf_pure, slip_ratio
+from pacejka import MF52, TIR_DATA, file_keys, mf_pure, slip_ratio, write_tir
 
 import pendjax as pj
 from pendjax.tires import MagicFormula, TirFile, read_tir
 
-# An MF 5.2 file in the documented TeimOrbit layout (ISO W-axis: PKY1 < 0), CRLF line endings.
-MF52 = """\
-[MDI_HEADER]
-FILE_TYPE                ='tir'
-FILE_VERSION             =3.0
-FILE_FORMAT              ='ASCII'
-! : TIRE_VERSION :      PAC2002
-! : COMMENT :           test tyre, values of the usual size
-$---------------------------------------------------------------------units
-[UNITS]
-LENGTH                   ='meter'
-FORCE                    ='newton'
-ANGLE                    ='radians'
-MASS                     ='kg'
-TIME                     ='second'
-$---------------------------------------------------------------------model
-[MODEL]
-PROPERTY_FILE_FORMAT     ='PAC2002'
-FITTYP                   = 6                 $Magic Formula Version number
-TYRESIDE                 ='LEFT'   ! position of the tyre during measurements
-LONGVL                   = 16.7              $Nominal speed
-VXLOW                    = 1
-$------------------------------------------------------------------dimension
-[DIMENSION]
-UNLOADED_RADIUS          = 0.3135            $Free tyre radius
-WIDTH                    = 0.205
-$------------------------------------------------------------------shape
-[SHAPE]
-{radial width}
- 1.0    0.0
- 1.0    0.4
- 0.9    0.9
-$-------------------------------------------------------------------vertical
-[VERTICAL]
-FNOMIN                   = 4000              $Nominal wheel load
-VERTICAL_STIFFNESS       = 2.1e+05
-$------------------------------------------------------------------scaling
-[SCALING_COEFFICIENTS]
-LFZO                     = 1
-LMUY                     = 0.95              $Scale factor of Fy peak friction
-$-------------------------------------------------------------longitudinal
-[LONGITUDINAL_COEFFICIENTS]
-PCX1                     = 1.65              $Shape factor Cfx
-PDX1                     = 1.21
-PDX2                     = -0.037
-PDX3                     = 0
-PEX1                     = 0.344
-PEX2                     = 0.095
-PEX3                     = -0.02
-PEX4                     = 0.05
-PKX1                     = 21.51
-PKX2                     = 13.90
-PKX3                     = -0.4098
-PHX1                     = 0
-PHX2                     = 0
-PVX1                     = 0
-PVX2                     = 0
-$------------------------------------------------------------------lateral
-[LATERAL_COEFFICIENTS]
-PCY1                     = 1.193             $Shape factor Cfy
-PDY1                     = 0.99
-PDY2                     = -0.145
-PDY3                     = 11.1              $ camber: not used at zero camber
-PEY1                     = -1.003
-PEY2                     = -0.537
-PEY3                     = 0.083
-PEY4                     = -4.787
-PKY1                     = -14.95            $Maximum value of stiffness Kfy/Fznom
-PKY2                     = 2.13
-PKY3                     = -0.028
-PHY1                     = 0
-PHY2                     = 0
-PVY1                     = 0
-PVY2                     = 0
-"""
-
+# The coefficients of pacejka.MF52 (TeimOrbit layout, ISO W-axis: PKY1 < 0), as written there.
 COEFFS = {
     "PCX1": 1.65, "PDX1": 1.21, "PDX2": -0.037, "PEX1": 0.344, "PEX2": 0.095, "PEX3": -0.02,
     "PEX4": 0.05, "PKX1": 21.51, "PKX2": 13.90, "PKX3": -0.4098,
     "PCY1": 1.193, "PDY1": 0.99, "PDY2": -0.145, "PEY1": -1.003, "PEY2": -0.537, "PEY3": 0.083,
     "PKY1": -14.95, "PKY2": 2.13,
 }
-
-
-def write(tmp_path, text, name="tyre.tir", crlf=True):
-    path = tmp_path / name
-    path.write_bytes(text.replace("\n", "\r\n" if crlf else "\n").encode())
-    return path
 
 
 ALPHA = np.linspace(-0.35, 0.35, 29)
@@ -129,7 +48,7 @@ def assert_matches_pacejka(tire, path, loads=(0.5, 1.0, 1.5)):
 
 
 def test_read_tir_parses_sections_values_and_tables_exactly(tmp_path):
-    tir = read_tir(write(tmp_path, MF52))
+    tir = read_tir(write_tir(tmp_path, MF52))
     for key, value in COEFFS.items():
         section = "LONGITUDINAL_COEFFICIENTS" if key[2] == "X" else "LATERAL_COEFFICIENTS"
         assert tir.get(section, key) == value
@@ -142,13 +61,13 @@ def test_read_tir_parses_sections_values_and_tables_exactly(tmp_path):
 
 def test_comment_marks_inside_quotes_are_kept(tmp_path):
     text = MF52.replace("='PAC2002'", "='PAC$2002 ! x'  $ comment")
-    assert read_tir(write(tmp_path, text)).get("MODEL", "PROPERTY_FILE_FORMAT") == "PAC$2002 ! x"
+    assert read_tir(write_tir(tmp_path, text)).get("MODEL", "PROPERTY_FILE_FORMAT") == "PAC$2002 ! x"
 
 
 def test_bare_table_rows_and_empty_values_are_read(tmp_path):
     text = MF52.replace("{radial width}\n", "").replace(
         "VXLOW                    = 1", "VXLOW = 1\nROAD_INCREMENT =   $ none given")
-    tir = read_tir(write(tmp_path, text))
+    tir = read_tir(write_tir(tmp_path, text))
     assert tir.tables["SHAPE"] == ["1.0    0.0", "1.0    0.4", "0.9    0.9"]
     assert tir.sections["MODEL"]["ROAD_INCREMENT"] is None
     assert tir.get("MODEL", "ROAD_INCREMENT", 0.01) == 0.01
@@ -160,7 +79,7 @@ def test_bare_table_rows_and_empty_values_are_read(tmp_path):
 
 @pytest.mark.parametrize("crlf", [True, False])
 def test_mapped_forces_match_pacejkas_pure_slip_equations(tmp_path, crlf):
-    path = write(tmp_path, MF52, crlf=crlf)
+    path = write_tir(tmp_path, MF52, crlf=crlf)
     tire = MagicFormula.from_tir(path)
     assert_matches_pacejka(tire, path)
     assert tire.forces(0.1, 0.0, 4000.0, 20.0)[1] > 0
@@ -175,7 +94,7 @@ def test_shifts_and_their_load_dependence_are_applied(tmp_path):
             .replace("PHX2                     = 0", "PHX2 = 0.0005")
             .replace("PVX1                     = 0", "PVX1 = -0.002")
             .replace("PVX2                     = 0", "PVX2 = 0.001"))
-    path = write(tmp_path, text)
+    path = write_tir(tmp_path, text)
     tire = MagicFormula.from_tir(path)
     assert_matches_pacejka(tire, path)
     # at zero slip the shifted curves give F_y = D sin(C atan(B S_H ...)) + S_V ≠ 0
@@ -187,7 +106,7 @@ def test_mf61_with_kilonewtons_and_pky4(tmp_path):
             .replace("FORCE                    ='newton'", "FORCE = 'kN'")
             .replace("FNOMIN                   = 4000", "FNOMIN = 4.0")
             .replace("PKY3                     = -0.028", "PKY3 = -0.028\nPKY4 = 1.9"))
-    path = write(tmp_path, text)
+    path = write_tir(tmp_path, text)
     tir = read_tir(path)
     assert tir.get("VERTICAL", "FNOMIN") == 4.0  # the file's value, unconverted
     assert_matches_pacejka(MagicFormula.from_tir(path), path, loads=(1.3,))
@@ -199,7 +118,7 @@ def test_mf61_with_kilonewtons_and_pky4(tmp_path):
     ("FITTYP                   = 6                 $Magic Formula Version number\n", ""),
 ])
 def test_format_is_read_from_fittyp_or_property_file_format(tmp_path, old, new):
-    path = write(tmp_path, MF52.replace(old, new))
+    path = write_tir(tmp_path, MF52.replace(old, new))
     assert_matches_pacejka(MagicFormula.from_tir(path), path, loads=(1.0,))
 
 
@@ -207,22 +126,22 @@ def test_format_is_read_from_fittyp_or_property_file_format(tmp_path, old, new):
 def test_property_file_formats_without_fittyp(tmp_path, fmt):
     text = MF52.replace("FITTYP                   = 6                 $Magic Formula Version "
                         "number\n", "").replace("='PAC2002'", f"={fmt}")
-    MagicFormula.from_tir(write(tmp_path, text))
+    MagicFormula.from_tir(write_tir(tmp_path, text))
 
 
 def test_a_file_that_names_no_version_is_read_as_mf52_with_a_warning(tmp_path):
     text = MF52.replace("FITTYP                   = 6                 $Magic Formula Version "
                         "number\n", "").replace("='PAC2002'", "='MF-TYRE'")
     with pytest.warns(UserWarning, match=r"read as MF 5\.2"):
-        MagicFormula.from_tir(write(tmp_path, text))
+        MagicFormula.from_tir(write_tir(tmp_path, text))
 
 
 def test_use_mode_below_zero_and_the_other_side_mirror_the_tire(tmp_path):
-    plain = MagicFormula.from_tir(write(tmp_path, MF52, "a.tir"))
-    negative = MagicFormula.from_tir(write(tmp_path, MF52.replace(
+    plain = MagicFormula.from_tir(write_tir(tmp_path, MF52, "a.tir"))
+    negative = MagicFormula.from_tir(write_tir(tmp_path, MF52.replace(
         "VXLOW                    = 1", "VXLOW = 1\nUSE_MODE = -4"), "b.tir"))
-    right = MagicFormula.from_tir(write(tmp_path, MF52, "c.tir"), side="right")
-    same = MagicFormula.from_tir(write(tmp_path, MF52, "d.tir"), side="left")
+    right = MagicFormula.from_tir(write_tir(tmp_path, MF52, "c.tir"), side="right")
+    same = MagicFormula.from_tir(write_tir(tmp_path, MF52, "d.tir"), side="left")
     a = jnp.linspace(-0.3, 0.3, 7)
     for tire in (negative, right):
         np.testing.assert_allclose(tire.forces(a, -0.1, 3000.0, 20.0)[1],
@@ -235,11 +154,11 @@ def test_pressure_differing_from_nominal_is_reported(tmp_path):
     text = MF52.replace("= 6                 $Magic", "= 61  $Magic").replace(
         "[DIMENSION]", "[OPERATING_CONDITIONS]\nINFLPRES = 250000\nNOMPRES = 220000\n[DIMENSION]")
     with pytest.warns(UserWarning, match=r"INFLPRES = 250000\.0 differs from NOMPRES"):
-        MagicFormula.from_tir(write(tmp_path, text))
+        MagicFormula.from_tir(write_tir(tmp_path, text))
 
 
 def test_a_parsed_file_and_the_function_give_the_same_tire(tmp_path):
-    path = write(tmp_path, MF52)
+    path = write_tir(tmp_path, MF52)
     a = MagicFormula.from_tir(read_tir(path))
     b = pj.tires.magic_formula_from_tir(path)
     assert isinstance(read_tir(path), TirFile)
@@ -248,7 +167,7 @@ def test_a_parsed_file_and_the_function_give_the_same_tire(tmp_path):
 
 
 def test_imported_tire_works_in_the_vehicle_model_transforms(tmp_path):
-    tire = MagicFormula.from_tir(write(tmp_path, MF52))
+    tire = MagicFormula.from_tir(write_tir(tmp_path, MF52))
     f = jax.jit(jax.vmap(lambda a, Fz: pj.tires.axle_forces(tire, a, -0.05, Fz, 25.0)[1]))
     out = f(jnp.array([0.01, 0.05, 0.1]), jnp.array([8000.0, 9000.0, 10000.0]))
     np.testing.assert_allclose(out[1], 2 * tire.forces(0.05, -0.05, 4500.0, 25.0)[1], rtol=1e-12)
@@ -257,7 +176,7 @@ def test_imported_tire_works_in_the_vehicle_model_transforms(tmp_path):
 
 
 def test_shape_factor_two_and_beyond_is_accepted():
-    assert MagicFormula.from_tir(DATA / "briann92_example.tir").C == 2.0
+    assert MagicFormula.from_tir(TIR_DATA / "briann92_example.tir").C == 2.0
     tire = MagicFormula(B=6.0, C=2.4, E=0.2, mu=1.0)
     Fy = tire.forces(jnp.array([0.05, 1.4]), 0.0, 1000.0, 20.0)[1]
     assert Fy[0] > 0 and Fy[1] < 0  # C > 2: the force reverses at large slip, as the formula says
@@ -316,11 +235,11 @@ COMBINED = MF52.replace("PVY2                     = 0", "PVY2 = 0\nRBY1 = 5\nRCY
 def test_bad_files_raise_errors_naming_file_section_key_and_value(tmp_path, text, old, new, match):
     assert old in text
     with pytest.raises(ValueError, match=match):
-        MagicFormula.from_tir(write(tmp_path, text.replace(old, new)))
+        MagicFormula.from_tir(write_tir(tmp_path, text.replace(old, new)))
 
 
 def test_a_side_the_file_cannot_be_mirrored_to_is_named(tmp_path):
-    path = write(tmp_path, MF52.replace("'LEFT'", "'UNKNOWN'"))
+    path = write_tir(tmp_path, MF52.replace("'LEFT'", "'UNKNOWN'"))
     MagicFormula.from_tir(path)  # as measured: fine
     with pytest.raises(ValueError, match=r"\[MODEL\] TYRESIDE = 'UNKNOWN': cannot tell whether"):
         MagicFormula.from_tir(path, side="right")
@@ -331,7 +250,7 @@ def test_a_side_the_file_cannot_be_mirrored_to_is_named(tmp_path):
 
 def test_key_outside_a_section_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"tyre\.tir:1: 'FITTYP = 6' is outside any \[SECTION\]"):
-        read_tir(write(tmp_path, "FITTYP = 6\n" + MF52))
+        read_tir(write_tir(tmp_path, "FITTYP = 6\n" + MF52))
 
 
 # -- sections and keys written twice ---------------------------------------------------------------
@@ -360,7 +279,7 @@ def test_a_repeat_of_what_is_read_is_refused_naming_both_lines(tmp_path, old, ne
     assert len(lines) == 2
     with pytest.raises(ValueError, match=rf"tyre\.tir: {what} is written twice \(lines "
                                          rf"{lines[0]} and {lines[1]}\)"):
-        MagicFormula.from_tir(write(tmp_path, text))
+        MagicFormula.from_tir(write_tir(tmp_path, text))
 
 
 @pytest.mark.parametrize(
@@ -383,8 +302,8 @@ def test_a_repeat_of_what_is_not_read_warns_and_changes_nothing(tmp_path, old, n
     assert old in MF52 and len(lines) == 2
     with pytest.warns(UserWarning, match=rf"tyre\.tir: {what} is written twice \(lines "
                                          rf"{lines[0]} and {lines[1]}\); pendjax does not read it"):
-        tire = MagicFormula.from_tir(write(tmp_path, text))
-    plain = MagicFormula.from_tir(write(tmp_path, MF52, name="plain.tir"))
+        tire = MagicFormula.from_tir(write_tir(tmp_path, text))
+    plain = MagicFormula.from_tir(write_tir(tmp_path, MF52, name="plain.tir"))
     assert jax.tree.all(jax.tree.map(lambda a, b: bool(np.all(a == b)), tire, plain))
 
 
@@ -392,4 +311,4 @@ def test_a_later_copy_of_a_section_is_still_checked_line_by_line(tmp_path):
     text = MF52 + "[DIMENSION]\nWIDTH = 0.2 0.3\n"
     with pytest.raises(ValueError, match=rf"tyre\.tir:{len(text.splitlines())}: \[DIMENSION\] "
                                          r"WIDTH: malformed value"):
-        read_tir(write(tmp_path, text))
+        read_tir(write_tir(tmp_path, text))

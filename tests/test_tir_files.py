@@ -1,14 +1,11 @@
 """Real .tir files (tests/data/tir, sources and licences in its README.md) against Pacejka's
-equations written out here in numpy, straight from each file's keys.
+equations written out in numpy (tests/pacejka.py), straight from each file's keys.
 
 Reference: H. B. Pacejka, *Tire and Vehicle Dynamics*, 2nd/3rd ed., §4.3.2, MF 5.2 / 6.1 at zero
 camber and nominal pressure: pure slip 4.E9–4.E30 (with α* = tan α, eq. 4.E3) and combined slip
 4.E50–4.E67. The reference works in the file's own (ISO) axes; pendjax reads a file with
 K_y < 0 with its slip angle mirrored, F_y(α) = F_y,file(−α), so α > 0 gives F_y > 0.
 """
-
-import pathlib
-import re
 
 import jax
 import jax.numpy as jnp
@@ -17,107 +14,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pacejka import TIR_DATA, combined_given, file_keys, iso_sign, mf_combined, mf_pure, nominal, slip_ratio
+
 from pendjax.tires import MagicFormula, parse_tir, read_tir
 
 # Chrono's FED 60 psi file writes a section twice: its warning is tested once, below.
 pytestmark = pytest.mark.filterwarnings("ignore:.*DEFLECTION_LOAD_CURVE. is written twice")
 
-DATA = pathlib.Path(__file__).parent / "data" / "tir"
-FILES = sorted(p.name for p in DATA.glob("*.tir"))
+FILES = sorted(p.name for p in TIR_DATA.glob("*.tir"))
 SLIPS = np.linspace(-0.35, 0.35, 57)
 VX = 20.0
-
-
-# -- the reference, independent of pendjax ---------------------------------------------------------
-
-
-def file_keys(path) -> dict:
-    """KEY → value of every `KEY = value` line (first occurrence), numbers as floats."""
-    keys = {}
-    for line in pathlib.Path(path).read_text(encoding="latin-1").splitlines():
-        m = re.match(r"\s*([A-Za-z_]\w*)\s*=\s*('[^']*'|[^\s$!]+)", line)
-        if m:
-            name, text = m.group(1).upper(), m.group(2).strip("'")
-            try:
-                keys.setdefault(name, float(text.replace("D", "e").replace("d", "e")))
-            except ValueError:
-                keys.setdefault(name, text)
-    return keys
-
-
-def _get(p, default):
-    return lambda name: p[name] if isinstance(p.get(name), float) else default
-
-
-def _mf(x, B, C, E):
-    return C * np.arctan(B * x - E * (B * x - np.arctan(B * x)))
-
-
-def mf_pure(p, alpha, kappa, Fz, Ky=None):
-    """(F_x0(κ), F_y0(α), μ_y) in the file's axes, α in rad (α* = tan α), κ MF's practical slip;
-    `Ky` replaces MF 5.2's cornering stiffness K_y(F_z) when given."""
-    P, L = _get(p, 0.0), _get(p, 1.0)
-    Fz0 = p["FNOMIN"] * L("LFZO")
-    dfz = (Fz - Fz0) / Fz0
-    # longitudinal, 4.E9–4.E18
-    kx = kappa + (P("PHX1") + P("PHX2") * dfz) * L("LHX")
-    Cx = p["PCX1"] * L("LCX")
-    Dx = (p["PDX1"] + P("PDX2") * dfz) * L("LMUX") * Fz
-    Ex = np.minimum(1.0, (P("PEX1") + P("PEX2") * dfz + P("PEX3") * dfz**2)
-                    * (1 - P("PEX4") * np.sign(kx)) * L("LEX"))
-    Kx = Fz * (p["PKX1"] + P("PKX2") * dfz) * np.exp(P("PKX3") * dfz) * L("LKX")
-    SVx = Fz * (P("PVX1") + P("PVX2") * dfz) * L("LVX") * L("LMUX")
-    Fx0 = Dx * np.sin(_mf(kx, Kx / (Cx * Dx), Cx, Ex)) + SVx
-    # lateral, 4.E19–4.E30
-    ay = np.tan(alpha) + (P("PHY1") + P("PHY2") * dfz) * L("LHY")
-    Cy = p["PCY1"] * L("LCY")
-    muy = (p["PDY1"] + P("PDY2") * dfz) * L("LMUY")
-    Ey = np.minimum(1.0, (P("PEY1") + P("PEY2") * dfz) * (1 - P("PEY3") * np.sign(ay)) * L("LEY"))
-    pky4 = p.get("PKY4", 2.0)
-    if Ky is None:
-        Ky = p["PKY1"] * Fz0 * np.sin(pky4 * np.arctan(Fz / (p["PKY2"] * Fz0))) * L("LKY")
-    SVy = Fz * (P("PVY1") + P("PVY2") * dfz) * L("LVY") * L("LMUY")
-    Fy0 = muy * Fz * np.sin(_mf(ay, Ky / (Cy * muy * Fz), Cy, Ey)) + SVy
-    return Fx0, Fy0, muy
-
-
-def mf_combined(p, alpha, kappa, Fz, Ky=None):
-    """(F_x, F_y) with the weighting functions G_xα, G_yκ and S_Vyκ, 4.E50–4.E67."""
-    P, L = _get(p, 0.0), _get(p, 1.0)
-    Fx0, Fy0, muy = mf_pure(p, alpha, kappa, Fz, Ky)
-    Fz0 = p["FNOMIN"] * L("LFZO")
-    dfz = (Fz - Fz0) / Fz0
-    ta = np.tan(alpha)
-    Bxa = P("RBX1") * np.cos(np.arctan(P("RBX2") * kappa)) * L("LXAL")
-    Exa = np.minimum(1.0, P("REX1") + P("REX2") * dfz)
-    G = lambda x, B, C, E: np.cos(_mf(x, B, C, E))
-    Gxa = G(ta + P("RHX1"), Bxa, P("RCX1"), Exa) / G(P("RHX1"), Bxa, P("RCX1"), Exa)
-    Byk = P("RBY1") * np.cos(np.arctan(P("RBY2") * (ta - P("RBY3")))) * L("LYKA")
-    Eyk = np.minimum(1.0, P("REY1") + P("REY2") * dfz)
-    SHyk = P("RHY1") + P("RHY2") * dfz
-    Gyk = G(kappa + SHyk, Byk, P("RCY1"), Eyk) / G(SHyk, Byk, P("RCY1"), Eyk)
-    DVyk = muy * Fz * (P("RVY1") + P("RVY2") * dfz) * np.cos(np.arctan(P("RVY4") * ta))
-    SVyk = DVyk * np.sin(P("RVY5") * np.arctan(P("RVY6") * kappa)) * L("LVYKA")
-    return Gxa * Fx0, Gyk * Fy0 + SVyk
-
-
-def iso_sign(p):
-    """σ with α_file = σ α: the sign of K_y(F_z0)."""
-    k = p["PKY1"] * np.sin(p.get("PKY4", 2.0) * np.arctan(1 / p["PKY2"])) * p.get("LKY", 1.0)
-    return np.sign(k)
-
-
-def slip_ratio(kappa):
-    """pendjax's s for MF's κ: s = κ under braking, κ/(1 + κ) in traction."""
-    return np.where(kappa > 0, kappa / (1 + kappa), kappa)
-
-
-def nominal(p):
-    return p["FNOMIN"] * (p["LFZO"] if isinstance(p.get("LFZO"), float) else 1.0)
-
-
-def combined_given(p, b, c):
-    return bool(p.get(b)) and bool(p.get(c)) and str(p.get("FE_METHOD", "NO")).upper() != "YES"
 
 
 # -- the tests ------------------------------------------------------------------------------------
@@ -125,9 +31,9 @@ def combined_given(p, b, c):
 
 @pytest.mark.parametrize("name", FILES)
 def test_every_vendored_file_loads_and_keeps_its_tables(name):
-    tire = MagicFormula.from_tir(DATA / name)
+    tire = MagicFormula.from_tir(TIR_DATA / name)
     assert tire.mf_slips and tire.load is not None
-    tir = read_tir(DATA / name)
+    tir = read_tir(TIR_DATA / name)
     for section, rows in tir.tables.items():
         assert rows and all(isinstance(r, str) for r in rows), section
     if name.startswith("chrono_335"):  # MF-Tyre 5.0: a [SHAPE] of bare rows, a {header} table
@@ -138,8 +44,8 @@ def test_every_vendored_file_loads_and_keeps_its_tables(name):
 @pytest.mark.parametrize("name", FILES)
 @pytest.mark.parametrize("load", [0.5, 1.0, 1.5])
 def test_pure_slip_matches_pacejkas_equations(name, load):
-    p = file_keys(DATA / name)
-    tire = MagicFormula.from_tir(DATA / name)
+    p = file_keys(TIR_DATA / name)
+    tire = MagicFormula.from_tir(TIR_DATA / name)
     Fz = load * nominal(p)
     sigma = iso_sign(p)
     _, Fy_ref, _ = mf_pure(p, sigma * SLIPS, 0.0, Fz)
@@ -165,12 +71,12 @@ def test_pure_slip_matches_pacejkas_equations(name, load):
 
 
 @pytest.mark.parametrize("name", [n for n in FILES
-                                  if combined_given(file_keys(DATA / n), "RBX1", "RCX1")
-                                  and combined_given(file_keys(DATA / n), "RBY1", "RCY1")])
+                                  if combined_given(file_keys(TIR_DATA / n), "RBX1", "RCX1")
+                                  and combined_given(file_keys(TIR_DATA / n), "RBY1", "RCY1")])
 @pytest.mark.parametrize("load", [0.5, 1.0, 1.5])
 def test_combined_slip_matches_the_weighting_functions(name, load):
-    p = file_keys(DATA / name)
-    tire = MagicFormula.from_tir(DATA / name)
+    p = file_keys(TIR_DATA / name)
+    tire = MagicFormula.from_tir(TIR_DATA / name)
     Fz = load * nominal(p)
     alpha, kappa = np.meshgrid(np.linspace(-0.3, 0.3, 13), np.linspace(-0.3, 0.3, 11))
     Fx_ref, Fy_ref = mf_combined(p, iso_sign(p) * alpha, kappa, Fz)
@@ -180,7 +86,7 @@ def test_combined_slip_matches_the_weighting_functions(name, load):
 
 
 def test_the_files_cover_both_sign_conventions_and_several_formats():
-    keys = {n: file_keys(DATA / n) for n in FILES}
+    keys = {n: file_keys(TIR_DATA / n) for n in FILES}
     assert any(k["PDY1"] < 0 for k in keys.values())  # MF-Tyre 5.0, W-axis: D_y < 0, K_y < 0
     assert any(k["PDY1"] > 0 and k["PKY1"] < 0 for k in keys.values())  # ISO: K_y < 0
     formats = {(k.get("FITTYP"), k.get("PROPERTY_FILE_FORMAT")) for k in keys.values()}
@@ -188,14 +94,14 @@ def test_the_files_cover_both_sign_conventions_and_several_formats():
     assert any(k["PCY1"] == 2.0 for k in keys.values())  # C = 2 loads
 
 
-LEFT_FILES = [n for n in FILES if str(file_keys(DATA / n).get("TYRESIDE")).upper() == "LEFT"]
+LEFT_FILES = [n for n in FILES if str(file_keys(TIR_DATA / n).get("TYRESIDE")).upper() == "LEFT"]
 
 
 @pytest.mark.parametrize("name", LEFT_FILES)
 def test_a_left_tire_mounted_right_is_its_mirror_image(name):
-    p = file_keys(DATA / name)
-    left = MagicFormula.from_tir(DATA / name, side="left")
-    right = MagicFormula.from_tir(DATA / name, side="right")
+    p = file_keys(TIR_DATA / name)
+    left = MagicFormula.from_tir(TIR_DATA / name, side="left")
+    right = MagicFormula.from_tir(TIR_DATA / name, side="right")
     Fz = nominal(p)
     a = jnp.linspace(-0.3, 0.3, 13)
     for s in (0.0, -0.1, 0.08):
@@ -212,7 +118,7 @@ def test_a_left_tire_mounted_right_is_its_mirror_image(name):
 
 
 def test_tyreside_symmetric_removes_the_left_right_asymmetry(tmp_path):
-    text = (DATA / "chrono_Polaris_Pac02Tire.tir").read_text(encoding="latin-1")
+    text = (TIR_DATA / "chrono_Polaris_Pac02Tire.tir").read_text(encoding="latin-1")
     path = tmp_path / "symmetric.tir"
     path.write_text(text.replace("'LEFT'", "'SYMMETRIC'"), encoding="latin-1")
     tire = MagicFormula.from_tir(path)
@@ -223,8 +129,8 @@ def test_tyreside_symmetric_removes_the_left_right_asymmetry(tmp_path):
     np.testing.assert_allclose(Fx_m, Fx_p, rtol=1e-12, atol=1e-9)
 
 
-TIRES = {n: MagicFormula.from_tir(DATA / n) for n in FILES}
-SYMMETRIC = {n: MagicFormula.from_tir(DATA / n, side="symmetric") for n in FILES}
+TIRES = {n: MagicFormula.from_tir(TIR_DATA / n) for n in FILES}
+SYMMETRIC = {n: MagicFormula.from_tir(TIR_DATA / n, side="symmetric") for n in FILES}
 
 
 @settings(max_examples=60, deadline=None)
@@ -243,7 +149,7 @@ def test_symmetric_tires_are_odd_in_the_slip_angle(name, alpha, slip, load):
 @given(name=st.sampled_from(FILES), alpha=st.floats(-1.2, 1.2), load=st.floats(0.2, 2.0))
 def test_pure_lateral_force_is_bounded_by_its_peak(name, alpha, load):
     # |F_y0 − S_Vy| ≤ D_y = |μ_y| F_z, from the file's own keys
-    p = file_keys(DATA / name)
+    p = file_keys(TIR_DATA / name)
     Fz0 = nominal(p)
     Fz = load * Fz0
     dfz = load - 1.0
@@ -256,7 +162,7 @@ def test_pure_lateral_force_is_bounded_by_its_peak(name, alpha, load):
 
 @pytest.mark.parametrize("name", FILES)
 def test_gradients_are_finite_at_zero_slip_and_at_full_slip(name):
-    tire = MagicFormula.from_tir(DATA / name)
+    tire = MagicFormula.from_tir(TIR_DATA / name)
     Fz0 = float(tire.load.Fz0)
     for alpha, slip in ((0.0, 0.0), (0.0, 1.0), (0.1, -1.0), (0.0, 0.05)):
         jac = jax.jacfwd(lambda x: jnp.stack(tire.forces(x[0], x[1], x[2], VX)))(
@@ -270,7 +176,7 @@ def test_chronos_repeated_deflection_curve_is_a_warning_not_a_refusal():
     """Chrono's FED 60 psi tire writes [DEFLECTION_LOAD_CURVE] (a vertical table, not read for
     the Magic Formula) twice: the tire loads with one warning naming both lines, and equals the
     tire of the same file without the second copy."""
-    path = DATA / "chrono_335_65R22_5_G275MSA_60psi.tir"
+    path = TIR_DATA / "chrono_335_65R22_5_G275MSA_60psi.tir"
     text = path.read_text(encoding="latin-1")
     lines = [i for i, row in enumerate(text.splitlines(), start=1)
              if row.strip() == "[DEFLECTION_LOAD_CURVE]"]
