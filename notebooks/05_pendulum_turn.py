@@ -25,7 +25,7 @@
 #   driver's per-tire signals, inputs and motion.
 #
 # The stability label of an instant is that of the frozen (β_r, r) model at the instant's
-# condition (δ, v_x, axle slip ratios, ΔF = a_x h/(g l)): ○ stable (inside the stable region),
+# condition (δ, v_x, axle slip ratios, each its wheels' slips weighted by their loads, ΔF = a_x h/(g l)): ○ stable (inside the stable region),
 # ★ unstable while a stable region exists, △ no stable region at all (docs/model.md §5).
 #
 # **Substitute parameters** (`pendjax.manoeuvre.pendulum`; docs/paper.md §4, §7):
@@ -35,7 +35,7 @@
 # | vehicle | instrumented Ford Explorer, CarSim model | the paper's car `presets.ford_explorer_paper()` (the Table II substitute calibrated to δ_c = 3.3°: m = 2000 kg, l_f = 1.277 m, l_r = 1.573 m, I_z = m l_f l_r, h = 0.70 m) as the two-track (four-wheel) model `manoeuvre.paper_twotrack()`, T = 1.50 m |
 # | tire | hybrid model, Table I | its hybrid LuGre tires (§4 dry-asphalt set; rear friction × 0.912 from the calibration), F_n0 = m g/4 |
 # | racing driver | measured test data (not public) | reconstructed open-loop inputs `pendjax/manoeuvre/data/pendulum_inputs.csv`: **synthetic**, hand-tuned on this car to the event timing of §IV-A; its path is the track |
-# | typical driver | CarSim's MacAdam driver, velocity profile [28] | `manoeuvre.PreviewDriver` (MacAdam optimal preview, 1 s preview, 0.1 s lag) on a forward–backward velocity profile with a_x,max = 1.5 and 3 m/s², the vehicle braking limit 0.8 g apart from a_x,max (`BRAKING_LIMIT`; the paper lists a braking limit, its value is unknown), a_y,max = 0.5 g (`TYPICAL_AY_MAX`, unknown in the paper; chosen so that |β_r| stays below 5° as the paper reports), front brake share 0.75 (the ideal share at 0.8 g), capped at the racing driver's entry speed 20 m/s |
+# | typical driver | CarSim's MacAdam driver, velocity profile [28] | `manoeuvre.PreviewDriver` (MacAdam optimal preview, 1 s preview, 0.1 s lag) on a forward–backward velocity profile with a_x,max = 1.5 and 3 m/s² bounding acceleration and braking alike (the paper's "magnitude of maximum longitudinal acceleration"), the vehicle braking limit 0.8 g only as an outer bound (`BRAKING_LIMIT`; its value is unknown), a_y,max = 0.5 g (`TYPICAL_AY_MAX`, unknown in the paper), no speed cap, starting at the racing driver's 20 m/s; its car brakes each wheel in proportion to its load and has a wheel-slip limiter at \|s\| = 0.1 (`manoeuvre.brakes.typical_brakes`, ABS-like; the front share is the ideal one at a_x,max) |
 # | labels | §5 on each instant | `pendjax.region.classify_states` on the same car's frozen (β_r, r) model, every n-th 10 ms sample |
 #
 # **What differs from the paper.** There is no test data: the "racing driver" is a simulation of
@@ -100,7 +100,9 @@ print(figures.format_table3(rows))
 #   and the agility metrics" — reproduced;
 # - "under a typical human driver, the rear side slip angle is much smaller (maximum less than
 #   5 degs) than these by the professional racing car driver (maximum around 25 degs) though the
-#   maximum magnitudes of the yaw rate are comparable" — reproduced (a_y,max is chosen for it).
+#   maximum magnitudes of the yaw rate are comparable" — the β_r part reproduced; the yaw rates
+#   only partly: the typical drivers' largest |r| is a little over half the racing driver's, not
+#   within the ±25 % that "comparable" is read as here.
 
 # %%
 for run in typical:
@@ -111,8 +113,13 @@ assert fast.travel_time < slow.travel_time
 assert fast.agility.J_L > slow.agility.J_L and fast.agility.A_L > slow.agility.A_L
 assert 20.0 < np.rad2deg(racing.max_beta_r) < 32.0
 r_max = [float(np.max(np.abs(np.asarray(run.signals.r)))) for run in runs]
-assert max(r_max) < 2.0 * min(r_max), r_max
 print("max |r| [rad/s]:", [f"{r:.2f}" for r in r_max])
+ratio = [r / r_max[0] for r in r_max[1:]]
+assert all(0.5 < q < 0.75 for q in ratio), ratio   # NOT "comparable" (±25 %): about half
+min_ax = {run.name: float(np.min(np.asarray(run.signals.ax))) for run in typical}
+print("least a_x [m/s²]:", {k: round(v, 2) for k, v in min_ax.items()})
+for ax_max, run in zip(AX_MAX, typical):              # braking bounded by a_x,max (+ tracking error)
+    assert -1.15 * ax_max < min_ax[run.name] < -0.85 * ax_max
 
 # %% [markdown]
 # ## Stability along the track: where each driver leaves the stable region, and why
@@ -144,53 +151,49 @@ gallery.save_table([{k: (v if not isinstance(v, (tuple, list)) else " ".join(map
 by_driver = {run.name: run.unstable_stretches() for run in runs}
 
 # %% [markdown]
-# **a_x,max = 3 m/s² — reproduced.** The paper: "the increased a_x,max = 3 m/s² brings the
+# **a_x,max = 3 m/s² — not reproduced.** The paper: "the increased a_x,max = 3 m/s² brings the
 # unstable motion during short durations at aggressive turning points of the trajectory. The
 # reason for existence of these unstable motions is due to large decelerations around these
 # locations, which indeed produces large load shifting on the front and rear wheels and thus
-# reduces the stable region". Here: one short stretch (under a second) at the tightest point of
-# the track, the end of the turn where the racing car's slide curls its path, while the driver
-# brakes hard (a_x near −7 m/s², ΔF ≈ −0.17). Without the load shift most of its instants are
-# stable, and all are without the braking slip: the deceleration does it, through both the load
-# shift the paper names and the braking slip it brings (both axles near s = −0.5).
+# reduces the stable region". With the profile as the paper describes it (braking bounded by
+# a_x,max) the aggressive driver decelerates at no more than about 3 m/s² (ΔF ≳ −0.09), its
+# brakes never lock a wheel, and every labelled instant is stable. How far it stays from the
+# edge: the margin δ_c − |δ| of each instant (δ_c of the instant's frozen condition, on the side
+# of its steering) never falls to zero. The assert records what we find.
 
 # %%
-fast_st = by_driver[fast.name]
-assert fast_st, "the a_x,max = 3 driver never leaves the stable region"
-assert sum(st["t"][1] - st["t"][0] for st in fast_st) < 1.5          # short durations
-assert all(st["ax_min"] < -4.0 and st["load_shift_min"] < -0.1 for st in fast_st)  # decelerations
-fast_rows = [r for r in stretch_rows if r["driver"] == fast.name]
-assert all(r["stable_without_load_shift"] >= 0.4 for r in fast_rows)  # load shift: a main cause
-assert all(r["stable_without_slip"] == 1.0 for r in fast_rows)       # braking slip: the rest
-track = pendulum.Track.from_xy(np.asarray(racing.signals.X), np.asarray(racing.signals.Y))
-kappa_turn = np.abs(np.asarray(track.at(np.linspace(*TURN, 141))[3]))
-kappa_st = [float(np.max(np.abs(np.asarray(track.at(np.linspace(*st["s"], 11))[3])))) for st in fast_st]
-print(f"|κ| at the stretches: {np.round(kappa_st, 3)} 1/m; along the turn: median {np.median(kappa_turn):.3f}, "
-      f"max {kappa_turn.max():.3f} 1/m")
-assert all(k > np.median(kappa_turn) for k in kappa_st)              # at aggressive turning points
+fast_st, slow_st = by_driver[fast.name], by_driver[slow.name]
+assert not fast_st and fast.label_fractions()["STABLE"] == 1.0        # NOT the paper's claim
+cond = fast.label_conditions
+delta = np.asarray(cond.delta)
+frozen = pendulum.rear_slip_model(model)
+dc_pos = np.asarray(pj.critical_steering(frozen, cond, side=1))
+dc_neg = np.asarray(pj.critical_steering(frozen, cond, side=-1))
+dc = np.where(delta >= 0, dc_pos, -dc_neg)
+margin = np.nan_to_num(dc, nan=np.inf) - np.abs(delta)
+k = int(np.argmin(margin))
+print(f"{fast.name}: least margin δ_c − |δ| = {np.degrees(margin[k]):.2f}° at t = {fast.label_t[k]:.2f} s "
+      f"(δ = {np.degrees(delta[k]):+.2f}°, δ_c = {np.degrees(dc[k]):.2f}°, ΔF = {float(cond.load_shift[k]):+.3f}); "
+      f"least ΔF {float(np.min(np.asarray(cond.load_shift))):+.3f}, least axle slips "
+      f"{float(np.min(np.asarray(cond.slip_f))):+.3f} / {float(np.min(np.asarray(cond.slip_r))):+.3f}")
+assert np.all(margin > 0.0)                                            # never past δ_c
+assert float(np.min(np.asarray(fast.signals.slip))) > -0.2              # no wheel locks (limiter)
 
 # %% [markdown]
-# **a_x,max = 1.5 m/s² — not reproduced.** The paper: "for the 1.5 m/s² case, the vehicle is under
-# stable motion throughout the entire maneuver". Here the gentle driver leaves the stable region
-# in the same stretch as the aggressive one. On this synthetic track the hard braking into the
-# tight end of the turn is set by the braking limit and a_y,max, which both drivers share, and
-# both reach it at the same speed (the 20 m/s cap); a_x,max changes only the acceleration out of
-# the turn, past the stretch. The paper's track, with the real test car's path, evidently lets
-# the gentler driver arrive slower. The assert records what we find.
+# **a_x,max = 1.5 m/s² — reproduced.** The paper: "for the 1.5 m/s² case, the vehicle is under
+# stable motion throughout the entire maneuver": every labelled instant of the gentle driver is
+# stable.
 
 # %%
-slow_st = by_driver[slow.name]
-assert slow_st and slow.label_fractions()["STABLE"] < 1.0             # NOT the paper's "throughout"
-assert [st["s"] for st in slow_st] == [st["s"] for st in fast_st]     # the same place, same cause
-assert all(st["ax_min"] < -4.0 for st in slow_st)
+assert not slow_st and slow.label_fractions()["STABLE"] == 1.0
 
 # %% [markdown]
 # **The racing driver — reproduced in part.** The paper: "the professional racing car driver often
 # operates the vehicle outside the stable regions of the vehicle dynamics, while the typical human
 # driver instead controls the vehicle within the stable regions." Within the turn (s from 100 to
-# 170 m) the racing driver is outside the stable region about a third of the time — △ while he
+# 170 m) the racing driver is outside the stable region for a large share of the time — △ while he
 # steers hard into the turn (δ well past δ_c of the instant), ★ at its edges — and the typical
-# drivers are inside it for most of the run. But the deep slide itself, with the front wheels near
+# drivers are inside it at every labelled instant. But the deep slide itself, with the front wheels near
 # lock (≈ 7–8 s, |β_r| up to 27°), is labelled stable: with locked front wheels the front axle
 # slides, saturates first, and the frozen (β_r, r) model has a stable node whose region holds the
 # state. The paper's labels for these instants are not known.
@@ -201,7 +204,7 @@ for name, frac in turn.items():
     print(f"{name:22s} within the turn: " + ", ".join(f"{k} {v:.0%}" for k, v in frac.items()))
 assert turn[racing.name]["STABLE"] < 0.75                              # often outside, in the turn
 assert all(turn[racing.name]["STABLE"] < turn[run.name]["STABLE"] for run in typical)
-assert all(run.label_fractions()["STABLE"] > 0.9 for run in typical)  # mostly inside
+assert all(run.label_fractions()["STABLE"] == 1.0 for run in typical)  # within, throughout
 lock = np.asarray(racing.label_conditions.slip_f) < -0.9
 assert lock.any() and np.all(racing.labels[lock] == pj.Label.STABLE)  # the locked slide: stable
 print(f"racing instants with the front wheels near lock (s_f < −0.9): {int(lock.sum())}, all stable")

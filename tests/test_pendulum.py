@@ -1,14 +1,16 @@
-"""The pendulum-turn comparison on the paper's car reproduces the paper's qualitative results (§V,
-Table III), and records the one it does not (the gentle typical driver is not stable throughout)."""
+"""The pendulum-turn comparison on the paper's car against the paper's qualitative results (§V,
+Table III), with the typical driver's profile as the paper describes it (braking bounded by
+a_x,max); the asserts record the facts that do not hold (fact 20: the aggressive typical driver
+stays stable; the yaw rates are not comparable)."""
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import pendjax as pj
-from pendjax.manoeuvre import (BRAKING_LIMIT, agility_correlations, compare, counterfactual_labels,
-                               equilibrium_labeler, ideal_brake_front, instant_conditions,
-                               paper_twotrack, read_inputs, rear_slip_model, typical_driver)
+from pendjax.manoeuvre import (BRAKING_LIMIT, agility_correlations, compare,
+                               equilibrium_labeler, instant_conditions, paper_twotrack, read_inputs,
+                               rear_slip_model, typical_braking, typical_driver)
 from pendjax.manoeuvre.pendulum import DATA, REPORTED_LABELS
 from pendjax.params import G
 
@@ -57,20 +59,45 @@ def test_the_paper_car_runs_and_labels_with_the_calibrated_preset():
         np.radians(3.3), abs=1e-3)
 
 
-def test_typical_driver_brakes_at_the_vehicle_limit_not_at_ax_max():
-    model = paper_twotrack()
+def _corner_after_straight():
     X = np.linspace(0.0, 300.0, 601)
-    track = pj.manoeuvre.Track.from_xy(X, 0.0 * X, ds=1.0)
-    driver = typical_driver(model, track, 1.5, v_start=30.0, v_max=30.0)
-    # a corner after a straight: the backward pass brakes at 0.8 g, not at a_x,max = 1.5 m/s²
     Y = np.where(X > 200.0, 0.5 * (X - 200.0) ** 2 / 40.0, 0.0)
-    curved = pj.manoeuvre.Track.from_xy(X, Y, ds=1.0)
-    v = np.asarray(typical_driver(model, curved, 1.5, v_start=30.0, v_max=30.0).v_ref)
+    return pj.manoeuvre.Track.from_xy(X, Y, ds=1.0)
+
+
+@pytest.mark.parametrize("ax_max", [1.5, 3.0, 12.0])
+def test_typical_driver_brakes_at_ax_max_within_the_vehicle_limit(ax_max):
+    """The paper's a_x,max is "the magnitude of maximum longitudinal acceleration": the backward
+    pass into a corner brakes at a_x,max, and the vehicle's 0.8 g bounds it only from outside."""
+    model = paper_twotrack()
+    driver = typical_driver(model, _corner_after_straight(), ax_max, v_start=30.0, v_max=30.0)
+    v = np.asarray(driver.v_ref)
     decel = -0.5 * np.diff(v**2) / 1.0
-    assert BRAKING_LIMIT == pytest.approx(0.8 * G)
-    assert decel.max() == pytest.approx(BRAKING_LIMIT, rel=0.02) and decel.max() > 2 * 1.5
-    assert driver.brake_front == pytest.approx(ideal_brake_front(model.vehicle, BRAKING_LIMIT))
-    assert 0.74 < driver.brake_front < 0.76
+    bound = min(ax_max, 0.8 * G)
+    assert BRAKING_LIMIT == pytest.approx(0.8 * G) and typical_braking(ax_max) == bound
+    assert decel.max() == pytest.approx(bound, rel=0.02)
+    # the front share brakes both axles alike at that deceleration: l_r/l + a h/(g l)
+    vehicle = model.vehicle
+    assert driver.brake_front == pytest.approx(
+        float(vehicle.lr / vehicle.l + bound * vehicle.h / (G * vehicle.l)))
+
+
+def test_an_axle_slip_is_its_wheels_slips_weighted_by_their_loads():
+    """A locked unloaded inner wheel (s = −0.98, 1000 N) beside a rolling loaded one (s = −0.02,
+    3000 N) is an axle at s = −0.26, not the mean −0.5."""
+    n = 2
+    zero = jnp.zeros(n)
+    Fz = jnp.array([[1000.0, 3000.0, 2000.0, 2000.0], [0.0, 0.0, 500.0, 1500.0]])
+    slip = jnp.array([[-0.98, -0.02, -0.1, -0.3], [-0.4, -0.2, 0.2, 0.0]])
+    four = jnp.zeros((n, 4))
+    sig = pj.manoeuvre.Signals(
+        X=zero, Y=zero, psi=zero, vx=zero + 20.0, vy=zero, r=zero, omega=four, ax=zero, ay=zero,
+        beta=zero, beta_r=zero, load_shift=zero, Fx=four, Fy=four, Fz=Fz, slip=slip, alpha=four,
+        inputs=pj.manoeuvre.Inputs(delta=zero, drive_f=zero, drive_r=zero, brake_f=zero,
+                                   brake_r=zero))
+    _, cond = instant_conditions(sig, paper_twotrack().vehicle)
+    np.testing.assert_allclose(cond.slip_f, [(-980.0 - 60.0) / 4000.0, -0.3])  # no load: mean
+    np.testing.assert_allclose(cond.slip_r, [-0.2, (100.0 + 0.0) / 2000.0])
 
 
 @pytest.fixture(scope="module")
@@ -82,12 +109,14 @@ def runs():
 
 @pytest.mark.slow
 def test_racing_driver_slides_far_more_than_the_typical_driver(runs):
+    """β_r: "maximum less than 5 degs" against "around 25 degs", reproduced; "though the maximum
+    magnitudes of the yaw rate are comparable": not within ±25 %, the typical drivers reach only
+    about half the racing driver's largest |r|."""
     racing, slow, fast = runs
-    assert np.rad2deg(racing.max_beta_r) > 20.0
+    assert 20.0 < np.rad2deg(racing.max_beta_r) < 32.0
     assert np.rad2deg(slow.max_beta_r) < 5.0 and np.rad2deg(fast.max_beta_r) < 5.0
-    # the yaw rates are comparable
     r_max = [float(np.max(np.abs(np.asarray(run.signals.r)))) for run in runs]
-    assert max(r_max) < 2.0 * min(r_max)
+    assert all(0.5 < r / r_max[0] < 0.75 for r in r_max[1:]), r_max
 
 
 def _faster_and_more_agile(a, b):
@@ -117,30 +146,24 @@ def test_racing_driver_often_leaves_the_stable_region_in_the_turn(runs):
     assert racing.label_fractions(turn)["STABLE"] < 0.75
     for run in (slow, fast):
         assert racing.label_fractions(turn)["STABLE"] < run.label_fractions(turn)["STABLE"]
-        assert run.label_fractions()["STABLE"] > 0.9
+        assert run.label_fractions()["STABLE"] == 1.0
     x, cond = instant_conditions(racing.signals, paper_twotrack().vehicle, 25)
     assert x.shape == (len(racing.labels), 2) and cond.shape == (len(racing.labels),)
     np.testing.assert_allclose(np.asarray(racing.label_states), np.asarray(x))
 
 
 @pytest.mark.slow
-def test_aggressive_typical_driver_leaves_the_region_briefly_while_decelerating(runs):
-    # "the increased a_x,max = 3 m/s² brings the unstable motion during short durations at
-    # aggressive turning points ... due to large decelerations ... load shifting"
+def test_typical_drivers_brake_at_ax_max_and_stay_stable_throughout(runs):
+    """Fact 19, "for the 1.5 m/s² case, the vehicle is under stable motion throughout":
+    reproduced. Fact 20, "the increased a_x,max = 3 m/s² brings the unstable motion during short
+    durations ... due to large decelerations": NOT reproduced, with braking bounded by a_x,max
+    the aggressive driver decelerates at about 3 m/s², locks no wheel and stays stable."""
     _, slow, fast = runs
-    model = paper_twotrack()
-    labeler = equilibrium_labeler(rear_slip_model(model))
-    stretches = fast.unstable_stretches()
-    assert stretches and sum(st["t"][1] - st["t"][0] for st in stretches) < 1.5
-    assert all(st["ax_min"] < -4.0 and st["load_shift_min"] < -0.1 for st in stretches)
-    bad = fast.labels != pj.Label.STABLE
-    no_shift = counterfactual_labels(fast, labeler, load_shift=0.0)
-    no_slip = counterfactual_labels(fast, labeler, slip_f=0.0, slip_r=0.0)
-    assert np.mean(no_shift[bad] == pj.Label.STABLE) >= 0.4
-    assert np.all(no_slip[bad] == pj.Label.STABLE)
-    # NOT the paper's "for the 1.5 m/s² case, the vehicle is under stable motion throughout":
-    # on this track the gentle driver brakes into the same tight spot at the same speed
-    assert [st["s"] for st in slow.unstable_stretches()] == [st["s"] for st in stretches]
+    for ax_max, run in ((1.5, slow), (3.0, fast)):
+        ax_min = float(np.min(np.asarray(run.signals.ax)))
+        assert -1.15 * ax_max < ax_min < -0.85 * ax_max  # the decelerations grow with a_x,max
+        assert float(np.min(np.asarray(run.signals.slip))) > -0.2  # the limiter: no wheel locks
+        assert run.label_fractions()["STABLE"] == 1.0 and not run.unstable_stretches()
 
 
 @pytest.mark.slow

@@ -1,6 +1,8 @@
 """Manoeuvre simulation: the two-track vehicle, the MacAdam preview driver, velocity profiles and
 the pendulum-turn comparison of Yi et al. (2012) §IV–V."""
 
+from .brakes import BrakeSystem as BrakeSystem
+from .brakes import typical_brakes as typical_brakes
 from .driver import PreviewDriver as PreviewDriver
 from .driver import cornering_stiffness as cornering_stiffness
 from .pendulum import BRAKING_LIMIT as BRAKING_LIMIT
@@ -22,6 +24,7 @@ from .pendulum import rear_slip_model as rear_slip_model
 from .pendulum import region_labeler as region_labeler
 from .pendulum import run_racing as run_racing
 from .pendulum import run_typical as run_typical
+from .pendulum import typical_braking as typical_braking
 from .pendulum import typical_driver as typical_driver
 from .profile import Track as Track
 from .profile import velocity_profile as velocity_profile

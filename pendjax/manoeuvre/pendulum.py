@@ -4,8 +4,10 @@ The car is the paper's: `presets.ford_explorer_paper()` (calibrated to δ_c = 3.
 model (`paper_twotrack`), and the labels use the same car's frozen (β_r, r) model. The racing
 driver is a set of reconstructed open-loop inputs (`data/pendulum_inputs.csv`, with its provenance
 in the header); the path it produces is the track. The typical driver is the MacAdam preview
-driver on that track with a forward–backward velocity profile of aggressiveness a_x,max, a
-lateral limit `TYPICAL_AY_MAX` and the vehicle braking limit `BRAKING_LIMIT` (docs/paper.md §7).
+driver on that track with a forward–backward velocity profile of aggressiveness a_x,max (the
+bound on acceleration and braking alike), a lateral limit `TYPICAL_AY_MAX` and the vehicle braking
+limit `BRAKING_LIMIT` as an outer bound, on the same car with a load-proportional brake split and
+a wheel-slip limiter (`brakes.typical_brakes`; docs/paper.md §7).
 For each run: travel time to the track's end, the agility metrics J̄, Ā of `pendjax.agility`
 (Table III), and the stability label of every instant (Figs. 11–13), from the frozen (β_r, r)
 model at that instant's condition (δ, v_x, s_f, s_r, ΔF = a_x h/(g l)); `unstable_stretches` and
@@ -31,6 +33,7 @@ from ..presets import ford_explorer_paper, ford_explorer_vehicle
 from ..region.engine import classify_states
 from ..region.integrate import rk4_step
 from ..tires import HybridLuGre
+from .brakes import BrakeSystem, typical_brakes
 from .driver import PreviewDriver, cornering_stiffness
 from .profile import Track, velocity_profile
 from .twotrack import Inputs, OpenLoop, Signals, TwoTrack, initial_state, simulate
@@ -41,7 +44,8 @@ DATA = pathlib.Path(__file__).resolve().parent / "data" / "pendulum_inputs.csv"
 BRAKING_LIMIT = 0.8 * G
 """The vehicle braking limit of the typical driver's velocity profile, m/s² (the paper's [28]
 lists it apart from a_x,max): 0.8 g, docs/paper.md §7's first guess for the unknown value, below
-the hybrid tire's braking peak (F_x/F_n ≈ 0.95 at F_n0, docs/paper.md §3.5)."""
+the hybrid tire's braking peak (F_x/F_n ≈ 0.95 at F_n0, docs/paper.md §3.5). An outer bound only:
+the profile brakes at min(a_x,max, BRAKING_LIMIT) (`typical_braking`)."""
 TYPICAL_AY_MAX = 0.5 * G
 """The typical driver's lateral-acceleration limit a_y,max, m/s² (the paper's value is unknown):
 0.5 g keeps the typical driver's |β_r| below 5° on the paper's car, as the paper reports (0.6 g
@@ -123,17 +127,25 @@ def ideal_brake_front(vehicle: Vehicle, a_brake: float) -> float:
     return float(vehicle.lr / vehicle.l + a_brake * vehicle.h / (G * vehicle.l))
 
 
+def typical_braking(ax_max: float, limit: float = BRAKING_LIMIT) -> float:
+    """The typical driver's braking bound, m/s²: its aggressiveness a_x,max, the magnitude of
+    its largest longitudinal acceleration either way (paper, Sec. V-A), within the vehicle
+    limit `limit`."""
+    return float(min(ax_max, limit))
+
+
 def typical_driver(model: TwoTrack, track: Track, ax_max: float, *,
-                   ay_max: float = TYPICAL_AY_MAX, a_brake: float = BRAKING_LIMIT,
+                   ay_max: float = TYPICAL_AY_MAX, a_brake: float | None = None,
                    brake_front: float | None = None, v_start: float = np.inf, v_max: float = 60.0,
                    preview: float = 1.0, lag: float = 0.1) -> PreviewDriver:
     """MacAdam preview driver following `track` at the forward–backward profile for `ax_max`.
 
-    The profile's limits are `ax_max` (acceleration), `ay_max` (lateral) and `a_brake` (the
-    vehicle braking limit, separate from `ax_max`), m/s², and the speed caps `v_start` (first
-    sample) and `v_max` (everywhere), m/s; see `velocity_profile`. `brake_front`: front share of
-    the brake torque (default `ideal_brake_front(vehicle, a_brake)`, 0.75 for the paper's car).
+    The profile's limits are `ax_max` (acceleration), `ay_max` (lateral) and `a_brake` (braking;
+    default `typical_braking(ax_max)`, i.e. a_x,max within the vehicle's 0.8 g), m/s², and the
+    speed caps `v_start` (first sample) and `v_max` (everywhere), m/s; see `velocity_profile`.
+    `brake_front`: front share of the brake torque (default `ideal_brake_front(vehicle, a_brake)`).
     """
+    a_brake = typical_braking(ax_max) if a_brake is None else a_brake
     v = model.vehicle
     W = v.m * G
     C_f = cornering_stiffness(model.front, W * v.lr / v.l)
@@ -173,15 +185,24 @@ def truncate(t, sig: Signals, n: int):
 def instant_conditions(sig: Signals, vehicle: Vehicle, every: int = 1):
     """States x = (β_r, r) (n, 2) and the frozen `Condition` (n,) of each (every-th) instant.
 
-    Axle slip ratios are the means of the axle's two wheels; ΔF = a_x h/(g l) is clipped inside the
-    range the (β_r, r) model accepts, v_x to ≥ 1 m/s.
+    An axle's slip ratio is its wheels' slips weighted by their normal loads, Σ F_z s / Σ F_z
+    (the load each tire's force scales with; the plain mean where the axle carries no load,
+    docs/paper.md §7); ΔF = a_x h/(g l) is clipped inside the range the (β_r, r) model accepts,
+    v_x to ≥ 1 m/s.
     """
     pick = lambda a: jnp.asarray(a)[::every]
+    Fz, slip = jnp.asarray(sig.Fz), jnp.asarray(sig.slip)
+
+    def axle_slip(w):
+        load = jnp.sum(Fz[:, w], axis=1)
+        weighted = jnp.sum(Fz[:, w] * slip[:, w], axis=1) / jnp.where(load > 0, load, 1.0)
+        return pick(jnp.where(load > 0, weighted, slip[:, w].mean(axis=1)))
+
     lo, hi = (float(b) for b in load_shift_limits(vehicle.lf, vehicle.lr))
     cond = Condition(
         delta=pick(sig.inputs.delta), vx=jnp.maximum(pick(sig.vx), 1.0),
-        slip_f=jnp.clip(pick(sig.slip[:, :2].mean(axis=1)), -1.0, 1.0),
-        slip_r=jnp.clip(pick(sig.slip[:, 2:].mean(axis=1)), -1.0, 1.0),
+        slip_f=jnp.clip(axle_slip(slice(0, 2)), -1.0, 1.0),
+        slip_r=jnp.clip(axle_slip(slice(2, 4)), -1.0, 1.0),
         load_shift=jnp.clip(pick(sig.load_shift), 0.95 * lo, 0.95 * hi),
     )
     x = jnp.stack([pick(sig.beta_r), pick(sig.r)], axis=-1)
@@ -360,7 +381,8 @@ def counterfactual_labels(run: DriverRun, labeler, **fields) -> np.ndarray:
 def compare(model: TwoTrack | None = None, ax_maxes=(1.5, 3.0), *, labeler=None,
             path=DATA, t_racing: float = 12.0, t_typical: float = 40.0, dt: float = 5e-4,
             substeps: int = 20, window: int | None = 11, label_every: int = 10,
-            ay_max: float = TYPICAL_AY_MAX, a_brake: float = BRAKING_LIMIT,
+            ay_max: float = TYPICAL_AY_MAX, a_brake: float | None = None,
+            brakes: BrakeSystem | None = None, v_max: float = 60.0,
             require_finish: bool = False) -> list[DriverRun]:
     """Run the racing driver, then the typical driver at each a_x,max, on the racing track.
 
@@ -374,13 +396,15 @@ def compare(model: TwoTrack | None = None, ax_maxes=(1.5, 3.0), *, labeler=None,
     - `dt`, `substeps`: RK4 step (s) and steps per output sample.
     - `window`: Savitzky–Golay window (samples) of the agility derivatives; `label_every`:
       label every n-th output sample.
-    - `ay_max`, `a_brake`: the typical driver's lateral limit and the vehicle braking limit,
-      m/s² (`TYPICAL_AY_MAX`, `BRAKING_LIMIT`; the paper's values are unknown).
+    - `ay_max`, `a_brake`: the typical driver's lateral and braking limits, m/s²
+      (`TYPICAL_AY_MAX`; `None`: `typical_braking(a_x,max)`; the paper's values are unknown).
+    - `brakes`: the typical driver's `BrakeSystem` (default `typical_brakes()`: load split and
+      slip limiter); the racing run keeps `model`'s own brakes.
+    - `v_max`: the typical driver's speed cap, m/s (60: none on this track).
     - `require_finish`: raise if a typical driver does not reach the track's end.
 
     The typical driver starts where the racing driver did, at the racing driver's initial speed
-    v0 (or less, if the profile must already brake there), and its profile is capped at v0: both
-    approach the turn at the same cruising speed.
+    v0 (or less, if the profile must already brake there).
 
     **Returns:** a list of `DriverRun`: "racing", then "typical a_x,max=…" for each value. A_L uses
     a_max = max |a_y| of the racing run (the paper estimates it from the test data).
@@ -396,10 +420,12 @@ def compare(model: TwoTrack | None = None, ax_maxes=(1.5, 3.0), *, labeler=None,
                   label_every=label_every)
     runs = [_finish("racing", t, sig, require_finish=True, **common)]
     v0 = float(sig.vx[0])
+    brakes = typical_brakes() if brakes is None else brakes
+    typical_car = dataclasses.replace(model, brakes=brakes)
     for ax_max in ax_maxes:
-        driver = typical_driver(model, track, ax_max, ay_max=ay_max, a_brake=a_brake, v_start=v0,
-                                v_max=v0)
-        tt, st = run_typical(model, driver, t_typical, dt, substeps)
+        driver = typical_driver(typical_car, track, ax_max, ay_max=ay_max, a_brake=a_brake,
+                                v_start=v0, v_max=v_max)
+        tt, st = run_typical(typical_car, driver, t_typical, dt, substeps)
         runs.append(_finish(f"typical a_x,max={ax_max:g}", tt, st, require_finish=require_finish,
                             **common))
     return runs

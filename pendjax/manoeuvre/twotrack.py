@@ -20,6 +20,7 @@ import jax.numpy as jnp
 
 from ..params import G, Vehicle
 from ..region.integrate import rk4_step
+from .brakes import BrakeSystem
 
 IX, IY, IPSI, IVX, IVY, IR = range(6)
 IOMEGA = slice(6, 10)
@@ -34,7 +35,8 @@ class Inputs(eqx.Module):
     - `drive_f`, `drive_r`: drive torque on the front / rear axle, N m (> 0 forward), split
       equally between the axle's two wheels (open differential).
     - `brake_f`, `brake_r`: brake torque magnitude on the front / rear axle, N m (≥ 0), split
-      equally; it opposes the wheel's spin.
+      between the axle's wheels by the `TwoTrack`'s `brakes` (equally by default); it opposes
+      the wheel's spin.
     """
 
     delta: jax.Array | float = 0.0
@@ -91,6 +93,8 @@ class TwoTrack(eqx.Module):
       (almost) locked without chattering.
     - `rolling`: rolling-resistance coefficient (torque rolling·F_z·R_w against the spin).
     - `load_iters`: fixed-point iterations of the load-transfer loop (static).
+    - `brakes`: the `BrakeSystem` that turns the axle brake torques into wheel torques (default:
+      equal left/right split, no slip limiter).
     """
 
     vehicle: Vehicle
@@ -100,6 +104,7 @@ class TwoTrack(eqx.Module):
     omega_lock: jax.Array | float = 0.5
     rolling: jax.Array | float = 0.0
     load_iters: int = eqx.field(static=True, default=5)
+    brakes: BrakeSystem = BrakeSystem()
 
     # -- geometry and kinematics -------------------------------------------------------------------
 
@@ -170,7 +175,7 @@ class TwoTrack(eqx.Module):
         omega = y[IOMEGA]
         half = lambda x: 0.5 * jnp.stack([x, x])
         drive = jnp.concatenate([half(inputs.drive_f), half(inputs.drive_r)])
-        brake = jnp.concatenate([half(inputs.brake_f), half(inputs.brake_r)])
+        brake = self.brakes.wheel_torques(inputs.brake_f, inputs.brake_r, Fz, slip)
         resist = brake + self.rolling * Fz * v.Rw
         torque = drive - resist * jnp.tanh(omega / self.omega_lock) - v.Rw * Fx
         c, s = jnp.cos(psi), jnp.sin(psi)
