@@ -173,7 +173,7 @@ gallery.save_table(fit_rows, "tire_fit_error")
 
 record = json.loads((resources.files("pendjax") / "presets_data" / "hybrid_fit_magic.json").read_text())
 stored = record["error_per_unit_load"]
-assert np.isclose(calibrate.tire_fit_error(TIRES["hybrid (fitted)"], data).rms, stored["rms"], rtol=1e-6)
+assert np.isclose(calibrate.tire_fit_error(TIRES["hybrid (fitted)"], data).rms, stored["rms"], rtol=1e-6)  # [fact 10]
 print(f"stored with the preset: overall RMS {stored['rms']:.4f} F_n (matches)")
 
 # %% [markdown]

@@ -69,7 +69,7 @@ for p, k, v in zip(np.asarray(eq0.points), np.asarray(eq0.kind), np.asarray(eq0.
         print(f"β_r = {np.degrees(p[0]):+7.2f}°, r = {p[1]:+.4f} rad/s: {KIND[int(k)]:8s} "
               f"eigenvalues {np.round(lam, 3)}")
 kinds0 = sorted(KIND[int(k)] for k, v in zip(np.asarray(eq0.kind), np.asarray(eq0.valid)) if v)
-assert kinds0 == ["saddle", "saddle", "stable"], kinds0   # the paper's Fig. 4(a) topology
+assert kinds0 == ["saddle", "saddle", "stable"], kinds0   # the paper's Fig. 4(a) topology [fact 13]
 
 # %% [markdown]
 # ## Stable regions of several conditions in one batch
@@ -156,7 +156,7 @@ for f in diagram.folds:
 nodes = diagram.saddle_nodes
 assert len(nodes) == 2 and len(diagram.folds) == 2
 np.testing.assert_allclose([f.point[2] for f in nodes], [-delta_c, delta_c], rtol=1e-6)
-assert abs(np.degrees(delta_c) - 3.3) < 0.05
+assert abs(np.degrees(delta_c) - 3.3) < 0.05  # [fact 16]
 sweep = np.linspace(-1.6 * delta_c, 1.6 * delta_c, N_DELTA)
 eq = pj.equilibria(model, pj.Condition(delta=sweep, vx=VX))
 pts, kinds, valid = np.asarray(eq.points), np.asarray(eq.kind), np.asarray(eq.valid)
@@ -176,7 +176,7 @@ for d in steps:
     p_d, k_d = diagram.sample([d])
     st, sad = p_d[k_d == pj.STABLE][0], p_d[k_d == pj.SADDLE]
     gap.append(np.min(np.hypot(np.degrees(sad[:, 0] - st[0]), sad[:, 1] - st[1])))
-assert np.all(np.diff(gap) < 0), gap
+assert np.all(np.diff(gap) < 0), gap  # [fact 14]
 print("distance of the stable equilibrium to saddle #1 (deg, rad/s mixed) from δ = 0 to 0.99 δ_c:",
       np.round(gap, 2))
 
@@ -198,7 +198,7 @@ fig.suptitle(f"Equilibrium branches of the front-limited substitute ford_explore
 gallery.save_figure(fig, "fig04b_substitute")
 kinds_paper = set(np.concatenate([b.kinds for b in diagram.branches]).tolist())
 kinds_sub = set(np.concatenate([b.kinds for b in diagram_sub.branches]).tolist())
-assert pj.UNSTABLE not in kinds_paper                               # the paper's ■: not reproduced
+assert pj.UNSTABLE not in kinds_paper                               # the paper's ■: not reproduced [fact 17]
 assert pj.UNSTABLE in kinds_sub and not diagram_sub.saddle_nodes
 assert all(f.kinds == (pj.SADDLE, pj.UNSTABLE) for f in diagram_sub.folds)
 print("paper's car: kinds", sorted(KIND[k] for k in kinds_paper), "; substitute: kinds",
@@ -229,7 +229,9 @@ for ax, name in zip(axes, ("δ = 0", "δ = 0, s = 0.1")):
     ax.set_title(f"s_f = s_r = {s:g}: area {float(region[name].summary.area):.3f} rad²/s")
 fig.suptitle(f"Fig. 5: δ = 0, v_x = {VX:g} m/s")
 gallery.save_figure(fig, "fig05_slip")
-assert float(region["δ = 0, s = 0.1"].summary.area) < float(region["δ = 0"].summary.area)
+shrink = float(region["δ = 0, s = 0.1"].summary.area) / float(region["δ = 0"].summary.area)
+print(f"area at s = 0.1 over the area at s = 0: {shrink:.2f}")
+assert shrink < 0.85  # "much smaller": at least 15 % smaller (the paper's slip value is lost) [fact 18]
 
 # %% [markdown]
 # ## β versus β_r
@@ -271,6 +273,8 @@ axes[0].set_title("(β_r, r): rear-tire peak |α_r| = |β_r| is fixed")
 axes[1].set_title("(β, r): the same sets, sheared by l_r r / v_x")
 fig.suptitle(f"Stable regions in β_r and in β, v_x = {VX:g} m/s")
 gallery.save_figure(fig, "beta_vs_beta_r")
+# β is increasing in β_r at each r: the map is one-to-one, so the β-region is the β_r-region's image
+assert np.all(np.diff(to_beta, axis=0) > 0)  # the same sets, not a more precise one [fact 1]
 print(f"rear tire force peak at α = {np.degrees(alpha_peak):.2f}°")
 
 # %% [markdown]
@@ -302,5 +306,5 @@ names = {v: s["label"] for v, s in LABEL_STYLES.items()}
 for d, lab in zip(label_deltas, labels):
     counts = {names[v]: int(np.sum(lab == v)) for v in LABEL_STYLES}
     print(f"δ = {np.degrees(d):5.2f}°: {counts}")
-assert np.all(labels[2] == pj.NO_STABLE_REGION)             # past the saddle-node
+assert np.all(labels[2] == pj.NO_STABLE_REGION)             # past the saddle-node [fact 23]
 assert labels[0][N_LABEL // 2, N_LABEL // 2] == pj.STABLE_STATE   # the origin at δ = 0

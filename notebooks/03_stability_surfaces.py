@@ -168,14 +168,14 @@ for d, a in zip(deltas, area_delta):
 np.testing.assert_allclose(stored_dc, DELTA_C, rtol=1e-6)
 assert abs(np.degrees(stored_dc) - 3.3) < 0.05
 assert np.all(area_delta[np.abs(deltas) < stored_dc] > 0.5)
-assert closes   # area 0 at every node beyond ±δ_c, positive at the others
+assert closes   # area 0 at every node beyond ±δ_c, positive at the others [fact 19]
 assert np.any(np.abs(deltas) > stored_dc) and np.any(np.abs(deltas) < stored_dc)
 r_lo = np.asarray(sweep.read("r_lo")).reshape(deltas.size, -1)
 r_hi = np.asarray(sweep.read("r_hi")).reshape(deltas.size, -1)
 inside = np.nonzero(np.abs(deltas) < stored_dc)[0]
 asym = [np.nanmax(np.abs(r_lo[k] + r_hi[k][::-1])) for k in inside]
 print("largest |r_lo(β_r) + r_hi(−β_r)| per δ inside δ_c [rad/s]:", np.round(asym, 3))
-assert max(asym) > 0.05                                               # asymmetric at δ ≠ 0
+assert max(asym) > 0.05                                               # asymmetric at δ ≠ 0 [fact 19]
 
 # %% [markdown]
 # ## Critical steering angle along the sweeps
@@ -222,15 +222,15 @@ assert all(np.isclose(r["delta_c_deg"], -r["delta_c_neg_deg"], rtol=1e-6, equal_
 # %%
 by = {name: np.array([r["area_rad2_s"] for r in rows if r["sweep"] == name]) for name in SWEEPS}
 values = {name: np.array([r["value"] for r in rows if r["sweep"] == name]) for name in SWEEPS}
-assert np.all(np.diff(by["vx"]) < 0)                                 # (b)
+assert np.all(np.diff(by["vx"]) < 0)                                 # (b) [fact 20]
 slip0 = by["slip"][values["slip"] == 0.0][0]
 for s_value, most in ((0.1, 0.85), (0.2, 0.5)):
     near = np.argmin(np.abs(values["slip"] - s_value))
     assert abs(values["slip"][near] - s_value) < 1e-9
-    assert by["slip"][near] < most * slip0, (s_value, by["slip"][near] / slip0)   # (c) significant
-assert by["slip"][-1] == 0.0 and np.all(np.diff(by["slip"]) < 0)
+    assert by["slip"][near] < most * slip0, (s_value, by["slip"][near] / slip0)   # (c) significant [fact 18] [fact 21]
+assert by["slip"][-1] == 0.0 and np.all(np.diff(by["slip"]) < 0)  # [fact 21]
 decel = values["load_shift"] <= 0
-assert np.all(np.diff(by["load_shift"][decel]) > 0)                  # (d) braking shrinks it
+assert np.all(np.diff(by["load_shift"][decel]) > 0)                  # (d) braking shrinks it [fact 22]
 areas_delta = np.nan_to_num(by["delta"])
 assert areas_delta[np.argmin(np.abs(values["delta"]))] >= 0.99 * areas_delta.max()
 print("relative area against slip:", np.round(by["slip"] / slip0, 3))

@@ -43,7 +43,7 @@
 # not the paper's (which were not recovered), and there is no testing-vs-CarSim row. Fig. 10
 # shows the simulation only. Each qualitative fact of the paper is asserted below with the
 # sentence it checks; where the substitute data give a different answer, the cell says so and
-# asserts what we find instead (README, *Paper facts*).
+# asserts what we find instead (docs/paper.md §10).
 
 # %%
 import jax
@@ -106,16 +106,16 @@ print(figures.format_table3(rows))
 
 # %%
 for run in typical:
-    assert racing.travel_time < run.travel_time
-    assert racing.agility.J_L > run.agility.J_L and racing.agility.A_L > run.agility.A_L
+    assert racing.travel_time < run.travel_time  # [fact 45]
+    assert racing.agility.J_L > run.agility.J_L and racing.agility.A_L > run.agility.A_L  # [fact 45]
     assert np.rad2deg(run.max_beta_r) < 5.0
-assert fast.travel_time < slow.travel_time
-assert fast.agility.J_L > slow.agility.J_L and fast.agility.A_L > slow.agility.A_L
+assert fast.travel_time < slow.travel_time  # [fact 44]
+assert fast.agility.J_L > slow.agility.J_L and fast.agility.A_L > slow.agility.A_L  # [fact 44]
 assert 20.0 < np.rad2deg(racing.max_beta_r) < 32.0
 r_max = [float(np.max(np.abs(np.asarray(run.signals.r)))) for run in runs]
 print("max |r| [rad/s]:", [f"{r:.2f}" for r in r_max])
 ratio = [r / r_max[0] for r in r_max[1:]]
-assert all(0.5 < q < 0.75 for q in ratio), ratio   # NOT "comparable" (±25 %): about half
+assert all(0.5 < q < 0.75 for q in ratio), ratio   # NOT "comparable" (±25 %): about half [fact 35]
 min_ax = {run.name: float(np.min(np.asarray(run.signals.ax))) for run in typical}
 print("least a_x [m/s²]:", {k: round(v, 2) for k, v in min_ax.items()})
 for ax_max, run in zip(AX_MAX, typical):              # braking bounded by a_x,max (+ tracking error)
@@ -163,7 +163,7 @@ by_driver = {run.name: run.unstable_stretches() for run in runs}
 
 # %%
 fast_st, slow_st = by_driver[fast.name], by_driver[slow.name]
-assert not fast_st and fast.label_fractions()["STABLE"] == 1.0        # NOT the paper's claim
+assert not fast_st and fast.label_fractions()["STABLE"] == 1.0        # NOT the paper's claim [fact 39]
 cond = fast.label_conditions
 delta = np.asarray(cond.delta)
 frozen = pendulum.rear_slip_model(model)
@@ -176,7 +176,7 @@ print(f"{fast.name}: least margin δ_c − |δ| = {np.degrees(margin[k]):.2f}° 
       f"(δ = {np.degrees(delta[k]):+.2f}°, δ_c = {np.degrees(dc[k]):.2f}°, ΔF = {float(cond.load_shift[k]):+.3f}); "
       f"least ΔF {float(np.min(np.asarray(cond.load_shift))):+.3f}, least axle slips "
       f"{float(np.min(np.asarray(cond.slip_f))):+.3f} / {float(np.min(np.asarray(cond.slip_r))):+.3f}")
-assert np.all(margin > 0.0)                                            # never past δ_c
+assert np.all(margin > 0.0)                                            # never past δ_c [fact 39]
 assert float(np.min(np.asarray(fast.signals.slip))) > -0.2              # no wheel locks (limiter)
 
 # %% [markdown]
@@ -185,7 +185,7 @@ assert float(np.min(np.asarray(fast.signals.slip))) > -0.2              # no whe
 # stable.
 
 # %%
-assert not slow_st and slow.label_fractions()["STABLE"] == 1.0
+assert not slow_st and slow.label_fractions()["STABLE"] == 1.0  # [fact 38]
 
 # %% [markdown]
 # **The racing driver — reproduced in part.** The paper: "the professional racing car driver often
@@ -202,9 +202,9 @@ assert not slow_st and slow.label_fractions()["STABLE"] == 1.0
 turn = {run.name: run.label_fractions(TURN) for run in runs}
 for name, frac in turn.items():
     print(f"{name:22s} within the turn: " + ", ".join(f"{k} {v:.0%}" for k, v in frac.items()))
-assert turn[racing.name]["STABLE"] < 0.75                              # often outside, in the turn
+assert turn[racing.name]["STABLE"] < 0.75                              # often outside, in the turn [fact 41]
 assert all(turn[racing.name]["STABLE"] < turn[run.name]["STABLE"] for run in typical)
-assert all(run.label_fractions()["STABLE"] == 1.0 for run in typical)  # within, throughout
+assert all(run.label_fractions()["STABLE"] == 1.0 for run in typical)  # within, throughout [fact 41]
 lock = np.asarray(racing.label_conditions.slip_f) < -0.9
 assert lock.any() and np.all(racing.labels[lock] == pj.Label.STABLE)  # the locked slide: stable
 print(f"racing instants with the front wheels near lock (s_f < −0.9): {int(lock.sum())}, all stable")
@@ -212,8 +212,10 @@ print(f"racing instants with the front wheels near lock (s_f < −0.9): {int(loc
 # %% [markdown]
 # The paper also notes that "with a higher a_x,max (e.g., 3 m/s²), the vehicle performs a similar
 # trend of β_r as those by the professional driver, with a counter-steering action around the
-# location 100 m": reproduced, although the gentle driver counter-steers there too (both follow
-# the racing driver's counter-steer, which the track keeps).
+# location 100 m": partly. The a_x,max = 3 driver counter-steers (by more than 0.25°) near
+# s ≈ 90 m and its β_r(s) follows the racing driver's (correlation above 0.5), but the gentle
+# driver does both as well: they follow the racing driver's counter-steer, which the track keeps,
+# so it is not the higher a_x,max that brings them.
 
 # %%
 for run in typical:
@@ -221,7 +223,15 @@ for run in typical:
     near = (s_run > 80.0) & (s_run < 120.0)
     print(f"{run.name}: least steering angle at 80–120 m {np.degrees(steer[near].min()):+.2f}°")
 s_fast, steer_fast = np.asarray(fast.agility.s), np.asarray(fast.signals.inputs.delta)
-assert steer_fast[(s_fast > 80.0) & (s_fast < 120.0)].min() < 0.0      # counter-steer near 100 m
+near = (s_fast > 60.0) & (s_fast < 140.0)
+k = np.argmin(np.where(near, steer_fast, np.inf))
+assert np.degrees(steer_fast[k]) < -0.25 and 80.0 < s_fast[k] < 120.0  # counter-steer near 100 m [fact 36]
+grid_s = np.linspace(0.0, 170.0, 341)
+beta_r_on = lambda run: np.interp(grid_s, np.asarray(run.agility.s), np.asarray(run.signals.beta_r))
+trend = {run.name: float(np.corrcoef(beta_r_on(run), beta_r_on(racing))[0, 1]) for run in typical}
+print("correlation of β_r(s) with the racing driver's over 0–170 m:", {k: round(v, 2) for k, v in trend.items()})
+assert trend[fast.name] > 0.5  # a similar trend of β_r [fact 36]
+assert trend[slow.name] > 0.5  # but the gentle driver's is as similar: a_x,max does not make it [fact 36]
 
 # %% [markdown]
 # ## The track and the racing driver's run (Figs. 7–10)
@@ -283,9 +293,9 @@ gallery.save_figure(fig, "fig12_13_stability")
 # instantaneous J(s) against A(s), which correlate weakly (r ≈ 0.4–0.5: the jerk peaks where the
 # lateral acceleration changes, not where it is large), and the running averages J̄(s) against
 # Ā(s), the functional metrics (13) and (17) up to s, which lie close to straight lines
-# (r ≈ 0.96–0.97). The sentence fits the running averages. Part of that linearity is built in:
-# both averages are divided by the same distance s, so on the straights (J = A = 0) they shrink
-# by the same factor and run along a line through the origin.
+# (r ≈ 0.95–0.97). That linearity is mostly built in: both averages are divided by the same
+# distance s, so on the straights (J = A = 0) they shrink by the same factor and run along a line
+# through the origin. Not reproduced: the asserts record that J is not nearly linear in A.
 
 # %%
 fig = figures.plot_agility_relation(runs)
@@ -293,11 +303,11 @@ gallery.save_figure(fig, "fig14_agility")
 corr = {run.name: agility_correlations(run) for run in runs}
 for name, c in corr.items():
     print(f"{name:22s} corr(J, A) = {c['instantaneous']:.2f}, corr(J̄, Ā) = {c['running']:.2f}")
-assert all(c["running"] > 0.9 and c["running"] > c["instantaneous"] + 0.3 for c in corr.values())
+assert all(c["running"] > 0.9 and c["instantaneous"] < 0.6 for c in corr.values())  # not linear [fact 49]
 s_grid = np.linspace(0.0, float(min(np.asarray(run.agility.s)[-1] for run in runs)), 801)
 J_of = {run.name: np.interp(s_grid, np.asarray(run.agility.s), np.asarray(run.agility.J)) for run in runs}
 for run in typical:
     excess = J_of[racing.name] - J_of[run.name]
     where = float(s_grid[np.argmax(excess)])
     print(f"largest J excess of the racing driver over {run.name}: at s = {where:.0f} m")
-    assert 100.0 <= where <= 160.0
+    assert 100.0 <= where <= 160.0  # [fact 47]

@@ -126,9 +126,23 @@ def _faster_and_more_agile(a, b):
 
 @pytest.mark.slow
 def test_racing_driver_is_fastest_and_most_agile(runs):
+    """Sec. V-C: the racing driver outperforms the typical driver in travel time, J_L and A_L;
+    the reason, "higher lateral velocities/accelerations and larger side slip angles", so that
+    "the magnitude of the vehicle velocity is much larger" (here only 9 % over the a_x,max = 3
+    driver); and he "utilizes a large friction capacity since [A] are large at many locations"."""
     racing, slow, fast = runs
     assert _faster_and_more_agile(racing, slow) == (True, True, True)
     assert _faster_and_more_agile(racing, fast) == (True, True, True)
+    peak = lambda run, name: float(np.max(np.abs(np.asarray(getattr(run.signals, name)))))
+    mean_speed = lambda run: float(np.asarray(run.agility.s)[-1]) / run.travel_time
+    for run in (slow, fast):
+        for name in ("vy", "ay", "beta"):
+            assert peak(racing, name) > 2 * peak(run, name), name
+        assert mean_speed(racing) > mean_speed(run)
+    assert mean_speed(racing) < 1.2 * mean_speed(fast)  # NOT "much larger": about 9 %
+    A = {run.name: np.asarray(run.agility.A) for run in runs}
+    assert np.mean(A[racing.name] > 0.5) > 0.2  # A > 0.5 over a fifth of the run and more
+    assert all(A[run.name].max() < 0.5 for run in (slow, fast))
 
 
 @pytest.mark.slow
@@ -167,8 +181,29 @@ def test_typical_drivers_brake_at_ax_max_and_stay_stable_throughout(runs):
 
 
 @pytest.mark.slow
-def test_running_averages_of_jerk_and_acceleration_are_nearly_linear(runs):
-    # "the calculated [J] is almost in a linear relationship with [A] as shown in Fig. 14(c)"
+def test_jerk_is_not_linear_in_acceleration_only_the_running_averages_correlate(runs):
+    """Fig. 14(c), "the calculated [J] is almost in a linear relationship with [A]": not for the
+    instantaneous J(s), A(s); the running averages J̄(s), Ā(s) correlate, but both carry the same
+    1/s, which alone makes them fall together on the straights."""
     for run in runs:
         corr = agility_correlations(run)
-        assert corr["running"] > 0.9 > corr["instantaneous"]
+        assert corr["instantaneous"] < 0.6 and corr["running"] > 0.9
+
+
+@pytest.mark.slow
+def test_racing_driver_locks_the_front_wheels_and_loads_the_outer_tires(runs):
+    """Sec. IV-A: "braking and locking the front wheels (around 7.5 s) to generate: 1) a large
+    longitudinal deceleration and 2) a large lateral acceleration", and Fig. 8(c): large loads on
+    the right (outer, in this left turn) tires, small ones on the left."""
+    racing = runs[0]
+    sig, t = racing.signals, racing.t
+    slip, Fz = np.asarray(sig.slip), np.asarray(sig.Fz)
+    ax, ay, beta_r = np.asarray(sig.ax), np.asarray(sig.ay), np.asarray(sig.beta_r)
+    locked = (slip[:, 0] < -0.9) & (slip[:, 1] < -0.9)
+    assert locked.any() and 7.0 < t[locked].min() < 7.5 < t[locked].max() < 8.5
+    window = (t > t[locked].min() - 0.3) & (t < t[locked].max() + 0.3)
+    assert ax.min() < -5.0 and window[np.argmin(ax)]  # the largest deceleration, under the lock
+    assert window[np.argmax(np.abs(beta_r))]  # and the largest rear slip angle
+    k = int(np.argmax(np.abs(ay)))
+    assert ay[k] > 0.8 * G  # a left turn near the friction limit
+    assert Fz[k, 1] > 4 * Fz[k, 0] and Fz[k, 3] > 4 * Fz[k, 2]  # right (outer) ≫ left
