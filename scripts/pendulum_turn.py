@@ -2,9 +2,10 @@
 
 Runs the reconstructed racing-driver inputs (pendjax/manoeuvre/data/pendulum_inputs.csv) on the
 paper's car (`presets.ford_explorer_paper()` as the two-track model `manoeuvre.paper_twotrack`),
-takes its path as the track, runs the MacAdam preview driver on it at each a_x,max (vehicle braking
-limit 0.8 g apart from a_x,max, a_y,max 0.5 g), labels every instant with the same car's frozen
-model, and writes to OUT (default out/pendulum/):
+takes its path as the track, runs the MacAdam preview driver on it at each a_x,max (braking
+bounded by a_x,max within the vehicle's 0.8 g, a_y,max 0.5 g, no speed cap; load-split brakes with
+a wheel-slip limiter), labels every instant with the same car's frozen model, and writes to OUT
+(default out/pendulum/):
 
 - table3.csv and a printed table: travel time, J̄, Ā, max |β_r| and the fraction of time in
   each stability label, per driver; the stretches outside the stable region (where, the largest
