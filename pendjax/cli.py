@@ -1,4 +1,5 @@
-"""The `pendjax` command line: `pendjax atlas build|info|plot|query|explore`, `pendjax --version`.
+"""The `pendjax` command line: `pendjax atlas build|info|plot|query|explore|export`,
+`pendjax --version`.
 
 Argument handling only: each subcommand is an `add_<name>(subparsers)` function that declares its
 arguments and sets `func`, and a `run_<name>(args)` that calls the library (`pendjax.atlas.build`,
@@ -459,9 +460,45 @@ def run_explore(args) -> int:
     return 0
 
 
+# -- atlas export ----------------------------------------------------------------------------------
+
+
+def add_export(sub) -> None:
+    p = sub.add_parser("export", help="the atlas as C99: a header and a source file",
+                       description="Write the atlas's tables and its classifier as C99 into DIR: "
+                       "PREFIX_atlas.h and PREFIX_atlas.c, whose PREFIX_classify answers as "
+                       "pendjax.lookup.Lookup (no allocation, no mutable global state, <math.h> and "
+                       "<stdint.h> only; docs/atlas-format.md documents the interface).")
+    p.add_argument("file", type=pathlib.Path)
+    p.add_argument("--c", type=pathlib.Path, required=True, metavar="DIR",
+                   help="the folder to write the C files into (made if missing)")
+    p.add_argument("--sweep", action="append", default=None, metavar="NAME",
+                   help="a sweep to export (repeat for several; default: every sweep)")
+    p.add_argument("--prefix", default="pjx",
+                   help="the C identifier that starts every name and the file names (default pjx)")
+    p.set_defaults(func=run_export)
+
+
+def run_export(args) -> int:
+    from .atlas.export_c import ExportError, export, file_names
+
+    if args.c.exists() and not args.c.is_dir():
+        raise CliError(f"--c {args.c}: is a file; give a folder")
+    try:
+        names = file_names(args.prefix)
+        for name in names:
+            _output(args.c / name, "--c", args.file, makes_folder=True)
+        written = export(args.file, args.c, args.sweep, args.prefix)
+    except ExportError as err:
+        raise CliError(str(err)) from None
+    for path in written:
+        print(path)
+    return 0
+
+
 # -- the entry point -------------------------------------------------------------------------------
 
-ATLAS_COMMANDS = [add_build, add_info, add_plot, add_query, add_explore]
+ATLAS_COMMANDS = [add_build, add_info, add_plot, add_query, add_explore, add_export]
 """The `pendjax atlas` subcommands: each adds its parser to the subparsers it is given."""
 
 

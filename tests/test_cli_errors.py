@@ -2,7 +2,7 @@
 answered by one line `pendjax: error: ...` on stderr naming what is wrong, exit status 2, no
 output and no file left behind; CSV input with a byte-order mark, line numbers of bad rows,
 duplicate columns and columns the output would add; budgets refused before any work; the UNDECIDED warning of a
-build."""
+build. (The C export's refusal to write over its input: tests/test_export_c.py.)"""
 
 import os
 import pathlib
@@ -139,6 +139,14 @@ CASES = [
     (["atlas", "explore", f("atlas.h5"), "--port", "eighty"], "invalid int value"),
     (["atlas", "explore", f("atlas.h5"), "--sweep", "nope", "-o", f("x.html")], "no sweep 'nope'"),
     (["atlas", "explore", f("atlas.h5"), "--live", "--grid", "1"], "--grid: must be an integer >= 2"),
+    # export
+    (["atlas", "export", f("atlas.h5")], "the following arguments are required: --c"),
+    (["atlas", "export", f("missing.h5"), "--c", f("c")], "no such file"),
+    (["atlas", "export", f("text.h5"), "--c", f("c")], "not a readable HDF5 file"),
+    (["atlas", "export", f("atlas.h5"), "--c", f("atlas.h5")], "is a file; give a folder"),
+    (["atlas", "export", f("atlas.h5"), "--c", f("c"), "--sweep", "nope"],
+     "no sweep 'nope' in {atlas.h5}; it has vx, slip, full"),
+    (["atlas", "export", f("atlas.h5"), "--c", f("c"), "--prefix", "my-atlas"], "not a C identifier"),
 ]
 
 

@@ -51,6 +51,11 @@ class ScalarSweep:
             return self._programs[key]
 
     def _compile(self, mask: tuple, what: str):
+        return self.record(mask, what).function()
+
+    def record(self, mask: tuple, what: str) -> _Trace:
+        """The rule recorded for `_program`'s key (`mask`, `what`), its outputs set (the C export
+        of `pendjax.atlas.export_c` translates this record)."""
         meta = self.meta
         plan = interp._plan(meta, mask)  # ValueError for an omitted varying axis
         trace = _Trace()
@@ -63,7 +68,8 @@ class ScalarSweep:
                    | trace.logical_not(rule.finite(trace, beta_r, r, xs, checks)),)
         else:
             out = rule.classify(trace, meta, self._data, beta_r, r, xs, checks, what == "nan")
-        return trace.function(out)
+        trace.outputs = out
+        return trace
 
     def answer(self, beta_r, r, values: tuple, out_of_range: str) -> tuple:
         """(label, margin, undecided share, ok) of one query, as `interp.evaluate` gives them
@@ -142,7 +148,8 @@ for _symbol, _name in (("<", "lt"), ("<=", "le"), (">", "gt"), (">=", "ge")):
 class _Trace:
     """The `xp` of `rule.classify` that records the rule for one query as Python source: each
     operation one assignment, constants (the sweep's axes, its field-major rows as tuples, ±inf)
-    as globals; `function` compiles the record."""
+    as globals, `outputs` the values returned; `source` writes the record, `function` compiles
+    it."""
 
     inf, nan = math.inf, math.nan
 
@@ -151,6 +158,7 @@ class _Trace:
         self.arguments: list[str] = []
         self.constants: dict = {"_bisect": bisect_right}
         self._names: dict[int, str] = {}
+        self.outputs: tuple = ()
 
     def argument(self, name: str) -> _Value:
         self.arguments.append(name)
@@ -176,12 +184,15 @@ class _Trace:
         self.lines.append(f"    {name} = {expression}")
         return _Value(name, self)
 
-    def function(self, outputs: tuple):
+    def source(self) -> str:
+        """The record as the Python source of `program(arguments)`, returning `outputs`."""
+        return (f"def program({', '.join(self.arguments)}):\n" + "\n".join(self.lines)
+                + f"\n    return ({', '.join(self.term(x) for x in self.outputs)},)\n")
+
+    def function(self):
         """The recorded rule as a function of the arguments, returning `outputs`."""
-        source = (f"def program({', '.join(self.arguments)}):\n" + "\n".join(self.lines)
-                  + f"\n    return ({', '.join(self.term(x) for x in outputs)},)\n")
         scope = dict(self.constants)
-        exec(compile(source, "<pendjax.atlas.scalar>", "exec"), scope)  # noqa: S102
+        exec(compile(self.source(), "<pendjax.atlas.scalar>", "exec"), scope)  # noqa: S102
         return scope["program"]
 
     # the namespace of `rule.classify`
