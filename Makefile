@@ -56,6 +56,7 @@ bench: $(STAMP)
 	$(PY) scripts/bench_region.py
 	$(PY) scripts/bench_scale.py --json $(OUT)/bench_scale.json
 	$(PY) scripts/bench_lookup.py
+	$(PY) scripts/bench_export_c.py
 	$(PY) scripts/bench_compile.py --atlas --json $(OUT)/bench_compile.json
 
 ## notebooks: regenerate notebooks/*.ipynb from their jupytext .py sources (no outputs)
