@@ -3,8 +3,9 @@ system C compiler in ISO C99 with every warning an error, at -O0 and -O2, it ans
 inside and outside each sweep (NaN, ±inf, nodes, fixed axes off their value) with Lookup's status,
 labels, margins and UNDECIDED shares in every out_of_range mode and with the sweep chosen (the
 synthetic, random and two-interval atlases of tests/helpers.py; the tiny atlas, slow); its
-labels follow `Label`; its provenance is the atlas's; an operation without a C translation stops
-the export with its name; the CLI refuses to write over its input."""
+labels follow `Label`; its provenance is the atlas's; docs/atlas-format.md's example compiles and
+answers as Lookup; an operation without a C translation stops the export with its name; the CLI
+refuses to write over its input."""
 
 from __future__ import annotations
 
@@ -138,3 +139,26 @@ def test_the_cli_writes_the_files_and_never_over_its_input(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.startswith("pendjax: error: ") and fragment in err and err.count("\n") == 1
     assert not (tmp_path / "pjx_atlas.c").exists()
+
+
+@needs_cc
+def test_the_documented_example_compiles_and_answers_as_lookup(tmp_path):
+    """docs/atlas-format.md §5's C example, in a main that prints its status and answer."""
+    from helpers import ROOT
+
+    text = (ROOT / "docs" / "atlas-format.md").read_text()
+    example = re.search(r"## 5\. The C export.*?```c\n(.*?)```", text, re.S).group(1)
+    atlas = write_synthetic(tmp_path / "a.h5")
+    export_c.export(atlas, tmp_path)
+    (tmp_path / "main.c").write_text(
+        "#include <stdio.h>\n" + example.split("\n", 1)[0] + "\nint main(void)\n{\n"
+        + example.split("\n", 1)[1] + '    printf("%d %d %.17g", status, a.label, a.margin);\n'
+        "    return 0;\n}\n")
+    exe = tmp_path / "main"
+    subprocess.run([ce.compiler(), *ce.FLAGS, "-O2", "-I", str(tmp_path), "-o", str(exe),
+                    str(tmp_path / "main.c"), str(tmp_path / "pjx_atlas.c"), "-lm"], check=True)
+    status, label, margin = subprocess.run([str(exe)], capture_output=True, text=True,
+                                           check=True).stdout.split()
+    want = Lookup.open(atlas).classify(0.05, 0.2, delta=0.0, vx=25.0, slip_f=0.0, slip_r=0.0,
+                                       load_shift=0.0)
+    assert (int(status), int(label), float(margin)) == (0, int(want.label), want.margin)
