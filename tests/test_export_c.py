@@ -97,17 +97,34 @@ def test_the_label_enum_is_generated_from_label(tmp_path, monkeypatch):
     assert found["LIMIT_CYCLE"] == "3" and found["INVALID"] == "-5"
 
 
+@needs_cc
 def test_the_provenance_is_the_atlas(tmp_path):
+    """In the header's macro and comment and, read back from the compiled program, the JSON
+    constant; text that C would misread (quotes, trigraphs, a comment's end, non-ASCII) too."""
     atlas = write_synthetic(tmp_path / "a.h5")
     export_c.export(atlas, tmp_path, prefix="car")
-    header, source = ((tmp_path / f"car_atlas.{x}").read_text() for x in "hc")
+    header = (tmp_path / "car_atlas.h").read_text()
     with open_atlas(atlas) as f:
         sha, versions = f.attrs["spec_sha256"], f.versions
     assert f'#define CAR_SPEC_SHA256 "{sha}"' in header and f"spec_sha256: {sha}" in header
-    text = re.search(r'const char car_provenance\[\] = (".*");', source).group(1)
-    provenance = json.loads(json.loads(text))  # the C string literal is a JSON string
-    assert provenance["spec_sha256"] == sha and provenance["versions"] == versions
-    assert provenance["sweeps"] == ["vx", "slip", "full"]
+    assert json.loads(printed(tmp_path, "car", "car_provenance")) == {
+        "atlas": "a.h5", **{k: f.attrs[k] for k in export_c.PROVENANCE}, "versions": versions,
+        "exported_by": export_c.__version__, "sweeps": ["vx", "slip", "full"]}
+    title = 'a "car" ??= */ \\ β-atlas ???/\n\x01 end'
+    texts = export_c.emit(read_sweeps(atlas, "vx"), {"title": title}, prefix="odd")
+    for name, text in zip(export_c.file_names("odd"), texts):
+        (tmp_path / name).write_text(text)
+    assert json.loads(printed(tmp_path, "odd", "odd_provenance")) == {"title": title}
+
+
+def printed(folder, prefix: str, constant: str) -> str:
+    """What a program linked with the export `prefix` in `folder` prints of a string `constant`."""
+    (folder / "main.c").write_text(f'#include <stdio.h>\n#include "{prefix}_atlas.h"\n'
+                                   f"int main(void) {{ fputs({constant}, stdout); return 0; }}\n")
+    exe = folder / "main"
+    subprocess.run([ce.compiler(), *ce.FLAGS, "-I", str(folder), "-o", str(exe),
+                    str(folder / "main.c"), str(folder / f"{prefix}_atlas.c"), "-lm"], check=True)
+    return subprocess.run([str(exe)], capture_output=True, check=True, text=True).stdout
 
 
 def test_an_operation_without_a_c_translation_stops_the_export():

@@ -233,11 +233,18 @@ def _record(sweep: scalar.ScalarSweep, what: str, outputs: int):
 def _comment(provenance: dict) -> str:
     lines = [f"{k}: {v}" for k, v in provenance.items() if not isinstance(v, dict)]
     lines += [f"version of {k}: {v}" for k, v in provenance.get("versions", {}).items()]
-    return "\n".join(" * " + line.replace("*/", "* /") for line in lines)
+    return "\n".join(" * " + " ".join(re.sub(r"\?(?=\?)", "? ", line.replace("*/", "* /")).split())
+                     for line in lines)
 
 
 def _c_string(text: str) -> str:
-    return json.dumps(text, ensure_ascii=True)  # a JSON string is a valid C string literal here
+    """A C string literal of `text` (UTF-8; `"`, `\\` and `?` (no trigraph) escaped, any other
+    byte outside printable ASCII as a three-digit octal escape)."""
+    out = []
+    for byte in text.encode():
+        char = chr(byte)
+        out.append("\\" + char if char in '"\\?' else char if 32 <= byte < 127 else f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
 
 
 def emit(sweeps: dict[str, tuple[SweepMeta, Data]], provenance: dict,
