@@ -212,8 +212,9 @@ def expected(lookup, name: str | None, mode: str, q: dict) -> dict:
 def expected_batch(lookup, name: str, mode: str, q: dict) -> dict:
     """As `expected` for a named sweep and mode "clip" or "nan", through Lookup's numpy path (the
     same answers bit for bit, tests/test_lookup.py), for many queries."""
-    a = lookup.assess(q["beta_r"], q["r"], group=name, out_of_range=mode,
-                      **{c: q[c] for c in CONDITION_NAMES})
+    with np.errstate(invalid="ignore"):  # inf − inf of an infinite query, INVALID
+        a = lookup.assess(q["beta_r"], q["r"], group=name, out_of_range=mode,
+                          **{c: q[c] for c in CONDITION_NAMES})
     n = q["beta_r"].size
     return {"status": np.zeros(n, int), "label": a.label.astype(int), "margin": a.margin,
             "undecided": a.undecided, "sweep": np.full(n, list(lookup.metas).index(name))}

@@ -63,7 +63,7 @@ def _double(x: float) -> str:
     if math.isinf(x):
         return "INFINITY" if x > 0 else "(-INFINITY)"
     text = repr(x)
-    return text if any(c in text for c in ".en") else text + ".0"
+    return text if "." in text or "e" in text else text + ".0"
 
 
 class _Tables:
