@@ -108,6 +108,31 @@ def _kinds_text(kind, valid) -> str:
     return ", ".join(f"{v} {k.lower()}" for k, v in counts.items()) or "none"
 
 
+def _clipping(r) -> str:
+    """The line of one condition's `Region` on where the window clips its stable set."""
+    from .clipping import clipping_text, edge_extents
+
+    points = np.asarray(r.summary.edge_points)
+    if not np.any(points > 0):
+        return "  window: encloses the stable set (no stable point on its edge)"
+    text = clipping_text(points, r.summary.edge_fraction, r.grid.window, r.grid.shape,
+                         edge_extents(np.asarray(r.labels) >= 0, r.grid.axes()))
+    return (f"  stable set clipped by the window at {text}: the area, r_lo/r_hi and intervals "
+            "are those within the window")
+
+
+def _batch_clipping(points, grid) -> str:
+    """The part of a batch's `Region` text on where the window clips the stable sets."""
+    from .clipping import side_names
+
+    clipped = points > 0
+    where = clipped.reshape(-1, 4).sum(axis=0)
+    sides = ", ".join(f"{name} at {int(n)}" for name, n in zip(side_names(grid.window), where) if n)
+    n_clipped = int(np.any(clipped, axis=-1).sum())
+    return (f"stable set clipped by the window at {n_clipped} of {clipped[..., 0].size} conditions"
+            + (f" ({sides})" if sides else ""))
+
+
 def region(r) -> str:
     """The text of a `pendjax.region.Region` (one condition, or a batch summarised)."""
     from .conventions import NO_SLOT, EquilibriumKind
@@ -127,6 +152,8 @@ def region(r) -> str:
             parts.insert(0, f"area {span(area, AREA_UNITS)}")
             und = counts[..., 2]
             parts.append(f"undecided {span(und)} grid points per condition ({int(und.sum())} in all)")
+            if r.summary.edge_points is not None:
+                parts.append(_batch_clipping(np.asarray(r.summary.edge_points), r.grid))
         else:
             parts.append("method 'separatrix': no grid labels")
         return head + "\n  " + "; ".join(parts)
@@ -138,6 +165,8 @@ def region(r) -> str:
         lines.append(f"  stable: {stable} of {n_points} grid points ({percent(stable, n_points)}), "
                      f"area {number(area, AREA_UNITS, '.4g')} ({percent(area, r.grid.area)} of the "
                      "window)")
+        if r.summary.edge_points is not None:
+            lines.append(_clipping(r))
     else:
         lines.append("  method 'separatrix': no grid labels (stable, area, intervals)")
     found = eq.found()

@@ -22,6 +22,7 @@ import enum
 import numpy as np
 
 from . import _display
+from .clipping import SIDE_LONG_NAMES
 from . import conventions as cv
 from .conventions import NO_SLOT, EquilibriumKind, Label, Outcome
 
@@ -55,7 +56,12 @@ REGION_VARIABLES = {
                     "only the first are stored)"),
     "n_undecided_column": ("1", "grid points of each beta_r column left UNDECIDED at the horizon"),
     "multi_interval": ("1", "1 where a column's stable points form more than one interval"),
-    "area": ("rad^2/s", "area of the stable region inside the window"),
+    "area": ("rad^2/s", "area of the stable region within the window (of its part within the "
+             "window where edge_points > 0)"),
+    "edge_points": ("1", "stable grid points on each side of the window (> 0: the stable set goes "
+                    "on beyond the window there, the window clips it)"),
+    "edge_fraction": ("1", "stable share of the length of each side of the window (an end point "
+                      "of the side counts half a grid step)"),
     "exists": ("1", "1 where a stable equilibrium exists (in the escape box)"),
     "primary": ("1", f"slot of the primary stable equilibrium ({NO_SLOT}: none)"),
     "n_stable": ("1", "grid points in the stable region"),
@@ -73,7 +79,9 @@ LABEL_LONG_NAME = ("stability label of each grid point (Label: STABLE, UNSTABLE_
                    "NO_STABLE_REGION, UNDECIDED)")
 INDEX_LONG_NAMES = {"slot": "equilibrium slot (sorted by beta_r)",
                     "eig": "eigenvalue index (larger real part first)",
-                    "interval": "stable r-interval of a column (ascending r)"}
+                    "interval": "stable r-interval of a column (ascending r)",
+                    "side": "side of the analysis window: " + ", ".join(
+                        f"{k} {name}" for k, name in enumerate(SIDE_LONG_NAMES))}
 MASKS = ("exists", "multi_interval")
 
 
@@ -156,7 +164,7 @@ def region_dataset(region, cond=None, decode: bool = True):
     """`Region.to_xarray`: an `xarray.Dataset` of a `Region` (one condition or a batch).
 
     Dims: the batch dims (named by `cond`'s fields, see `_batch_coords`), `beta_r`, `r`, `slot`,
-    `eig`, `interval`; coordinates with `units` and `long_name`. Variables: those of an atlas
+    `eig`, `interval`, `side`; coordinates with `units` and `long_name`. Variables: those of an atlas
     sweep (`REGION_VARIABLES`, units and long names as the file's), `label` (see the module
     docstring on decoding), `unexplained` (method "both"). With `method="separatrix"` only the
     equilibria, `exists` and `primary` are there (no grid labels).
@@ -194,6 +202,8 @@ def region_dataset(region, cond=None, decode: bool = True):
         intervals = np.asarray(summary.intervals)
         coords["interval"] = (("interval",), np.arange(intervals.shape[-2], dtype="i4"),
                               {"units": "1", "long_name": INDEX_LONG_NAMES["interval"]})
+        coords["side"] = (("side",), np.arange(len(SIDE_LONG_NAMES), dtype="i4"),
+                          {"units": "1", "long_name": INDEX_LONG_NAMES["side"]})
         column, grid = (*batch, "beta_r"), (*batch, "beta_r", "r")
         label, label_attrs = coded(grid_labels(labels, exists), Label, decode)
         data.update({
@@ -212,6 +222,9 @@ def region_dataset(region, cond=None, decode: bool = True):
             "n_diverged": (batch, counts[..., 1].astype(np.int32), {}),
             "n_undecided": (batch, counts[..., 2].astype(np.int32), {}),
         })
+    if summary is not None and summary.edge_points is not None:
+        data["edge_points"] = ((*batch, "side"), np.asarray(summary.edge_points).astype(np.int16), {})
+        data["edge_fraction"] = ((*batch, "side"), np.asarray(summary.edge_fraction), {})
     if summary is not None and summary.unexplained is not None:
         data["unexplained"] = (batch, np.asarray(summary.unexplained).astype(np.int32),
                                {"units": "1", "long_name": "cells where grid labels and separatrix "

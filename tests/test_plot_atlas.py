@@ -91,7 +91,7 @@ def test_the_default_style_is_two_dimensional_lines(atlas):
     assert ax.name == "rectilinear" and len(ax.get_lines()) == 2 * 4 + 1  # r_hi, r_lo per v_x, r = 0
     assert ax.get_xlabel() == "β_r [rad]" and ax.get_ylabel() == "r [rad/s]"
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert labels == [plot.TOP, plot.BOTTOM]
+    assert labels == [plot.TOP, plot.BOTTOM, plot.CLIPPED]  # the synthetic β_r = −0.5 columns are stable
     plt.close(fig)
 
 

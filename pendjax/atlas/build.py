@@ -171,6 +171,8 @@ def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
         "n_undecided_column": store.undecided_per_column(reg.labels),
         "multi_interval": np.asarray(summary.multi_interval, np.int8),
         "area": np.asarray(summary.area),
+        "edge_points": np.asarray(summary.edge_points, np.int16),
+        "edge_fraction": np.asarray(summary.edge_fraction),
         "exists": np.any(stable, axis=-1).astype(np.int8),
         "primary": np.asarray(reg.primary, np.int8),
         "n_stable": counts[..., 0], "n_diverged": counts[..., 1], "n_undecided": counts[..., 2],

@@ -204,7 +204,7 @@ def sweep_dataset(sweep, decode: bool = True):
     for follower, lead in sweep.ties.items():
         coords[follower] = xr.Variable((lead,), sweep.axis(follower), _attrs(follower))
     slots = sweep.axis("slot").size
-    index = {"slot": slots, "eig": 2, "interval": sweep.intervals}
+    index = {"slot": slots, "eig": 2, "interval": sweep.intervals, "side": store.SIDE_COUNT}
     for name, n in index.items():
         coords[name] = xr.Variable((name,), np.arange(n, dtype="i4"),
                                    {"units": "1", "long_name": store.INDEX_AXES[name]})

@@ -1,8 +1,10 @@
 """The paper's Fig. 6: stability surfaces r_lo(β_r; p) and r_hi(β_r; p) of a one-axis sweep.
 
 Between the two surfaces lies the stable region; above the top one and below the bottom one the
-motion is unstable. Three styles (`STYLES`), all with constrained layout, the legend and colour bar
-outside the data and one title:
+motion is unstable. Where the window clips a condition's stable set (its record `edge_points`,
+`pendjax.clipping`) the surfaces there are the window's edge, not the region's: those points are
+marked × (`clip_marks`) and the title says at how many conditions. Three styles (`STYLES`), all
+with constrained layout, the legend and colour bar outside the data and one title:
 
 - "lines" (the default): r_hi (solid) and r_lo (dashed) against β_r, one pair per swept value p,
   coloured by p; the stable band of each p lies between its two curves.
@@ -29,6 +31,28 @@ STYLES = ("lines", "map", "surface")
 DEFAULT_STYLE = "lines"
 
 TOP, BOTTOM = "r_hi (top surface)", "r_lo (bottom surface)"
+CLIPPED = "× window's edge: the stable set goes on beyond it"
+MARK = dict(marker="x", color="black", s=22, linewidths=1.0, zorder=5)
+"""The matplotlib `scatter` arguments of the × marks of `clip_marks`."""
+
+
+def clip_marks(beta_r, param, r_lo, r_hi, clipped, r_window):
+    """(β_r, p, r, top) of the surface points that lie on a side of the window that clips the
+    stable set of their condition: the end columns' r_lo and r_hi on a clipped β_r side, the
+    columns whose r_lo (r_hi) is the window's r lo (hi) on a clipped r side; `top`: the point is
+    on r_hi. `clipped`: (n_p, 4) bool per side of `pendjax.clipping.SIDES` (None: no marks);
+    `r_window`: the window's (r lo, hi), rad/s."""
+    if clipped is None:
+        return tuple(np.zeros(0) for _ in range(4))
+    clipped = np.asarray(clipped, bool)
+    nb = beta_r.size
+    on = np.zeros(r_lo.shape + (2,), bool)                    # (n_p, nβ, [lo, hi])
+    for k, col in ((0, 0), (1, nb - 1)):
+        on[:, col, :] |= clipped[:, k, None] & np.isfinite(r_lo[:, col, None])
+    on[..., 0] |= clipped[:, 2, None] & (r_lo == r_window[0])
+    on[..., 1] |= clipped[:, 3, None] & (r_hi == r_window[1])
+    p, j, top = np.nonzero(on)
+    return beta_r[j], param[p], np.where(top == 1, r_hi[p, j], r_lo[p, j]), top == 1
 
 
 def _label(name: str, also=()) -> str:
@@ -43,7 +67,7 @@ def _value(name: str, value: float) -> str:
     return f"{AXES[name].symbol} = {value:.4g}{unit}"
 
 
-def _lines(fig, beta_r, param, r_lo, r_hi, param_label):
+def _lines(fig, beta_r, param, r_lo, r_hi, param_label, marks):
     from matplotlib import cm, colors
     from matplotlib.lines import Line2D
 
@@ -62,10 +86,14 @@ def _lines(fig, beta_r, param, r_lo, r_hi, param_label):
     ax.grid(True, lw=0.4, alpha=0.5)
     handles = [Line2D([], [], color="0.2", lw=1.3), Line2D([], [], color="0.2", lw=1.3,
                                                           ls=(0, (4, 2)))]
-    fig.legend(handles, [TOP, BOTTOM], loc="outside lower center", ncols=2, frameon=False)
+    names = [TOP, BOTTOM]
+    if marks[0].size:
+        handles.append(ax.scatter(marks[0], marks[2], **MARK))
+        names.append(CLIPPED)
+    fig.legend(handles, names, loc="outside lower center", ncols=2, frameon=False)
 
 
-def _map(fig, beta_r, param, r_lo, r_hi, param_label):
+def _map(fig, beta_r, param, r_lo, r_hi, param_label, marks):
     axes = fig.subplots(1, 2, sharey=True)
     finite = np.concatenate([r_lo[np.isfinite(r_lo)], r_hi[np.isfinite(r_hi)]])
     lim = float(np.abs(finite).max()) if finite.size else 1.0
@@ -77,12 +105,15 @@ def _map(fig, beta_r, param, r_lo, r_hi, param_label):
                              vmin=-lim, vmax=lim, shading="nearest")
         ax.set_xlabel(BETA_R.label)
         ax.set_title(name, fontsize="medium")
+        on = marks[3] == (name == TOP)
+        if on.any():
+            ax.scatter(marks[0][on], marks[1][on], **MARK)
     axes[0].set_ylabel(param_label)
     gaps = "   (grey: no stable point)" if not np.isfinite(r_lo).all() else ""
     fig.colorbar(mesh, ax=axes, label=R.label + gaps, pad=0.02)
 
 
-def _surface(fig, beta_r, param, r_lo, r_hi, param_label):
+def _surface(fig, beta_r, param, r_lo, r_hi, param_label, marks):
     from matplotlib.patches import Patch
     from matplotlib.ticker import MaxNLocator
 
@@ -99,12 +130,16 @@ def _surface(fig, beta_r, param, r_lo, r_hi, param_label):
     ax.set_ylabel(param_label, labelpad=18)
     ax.set_zlabel(R.label, labelpad=14)
     ax.set_box_aspect(None, zoom=0.9)
-    fig.legend([Patch(color="tab:red", alpha=0.8), Patch(color="tab:blue", alpha=0.8)],
-               [TOP, BOTTOM], loc="outside lower center", ncols=2, frameon=False)
+    handles, names = [Patch(color="tab:red", alpha=0.8), Patch(color="tab:blue", alpha=0.8)], [TOP, BOTTOM]
+    if marks[0].size:
+        handles.append(ax.scatter(marks[0], marks[1], marks[2], **MARK))
+        names.append(CLIPPED)
+    fig.legend(handles, names, loc="outside lower center", ncols=2, frameon=False)
 
 
 def plot_surfaces(beta_r, param, r_lo, r_hi, *, param_label: str = "p",
-                  style: str = DEFAULT_STYLE, title: str | None = None):
+                  style: str = DEFAULT_STYLE, title: str | None = None, clipped=None,
+                  r_window=None):
     """Figure of the two stability surfaces over (β_r, p).
 
     **Arguments:**
@@ -113,6 +148,9 @@ def plot_surfaces(beta_r, param, r_lo, r_hi, *, param_label: str = "p",
     - `param_label`: axis label of p, with its unit.
     - `style`: "lines" (default), "map" or "surface" (see the module docstring).
     - `title`: the figure's title (one `suptitle`, never over the axes' own titles).
+    - `clipped`: (n_p, 4) bool, where the window clips each condition's stable set (per side of
+      `pendjax.clipping.SIDES`), with `r_window` the window's (r lo, hi) in rad/s (default: the
+      range of r_lo and r_hi): the surface points on a clipped side are marked × (`clip_marks`).
 
     **Returns:** the matplotlib `Figure`.
     """
@@ -122,10 +160,13 @@ def plot_surfaces(beta_r, param, r_lo, r_hi, *, param_label: str = "p",
         raise ValueError(f"style must be one of {', '.join(map(repr, STYLES))}, got {style!r}")
     beta_r, param = np.asarray(beta_r, float), np.asarray(param, float)
     r_lo, r_hi = np.asarray(r_lo, float), np.asarray(r_hi, float)
+    if r_window is None and clipped is not None:
+        r_window = (np.nanmin(r_lo, initial=np.inf), np.nanmax(r_hi, initial=-np.inf))
+    marks = clip_marks(beta_r, param, r_lo, r_hi, clipped, r_window)
     size = {"lines": (7.5, 5.2), "map": (10, 4.6), "surface": (7.5, 6.5)}[style]
     fig = plt.figure(figsize=size, layout="constrained")
     {"lines": _lines, "map": _map, "surface": _surface}[style](fig, beta_r, param, r_lo, r_hi,
-                                                                param_label)
+                                                                param_label, marks)
     if title:
         fig.suptitle(title)
     return fig
@@ -142,11 +183,17 @@ def plot_sweep(sweep, *, style: str = DEFAULT_STYLE):
     squeeze = tuple(i for i in range(len(sweep.dims)) if i != k)
     r_lo = np.squeeze(sweep.read("r_lo"), axis=squeeze)
     r_hi = np.squeeze(sweep.read("r_hi"), axis=squeeze)
+    clipped = np.squeeze(sweep.read("edge_points"), axis=squeeze) > 0
     followers = tuple(f for f, lead in sweep.ties.items() if lead == axis)
     fixed = [_value(d, sweep.axis(d)[0]) for d in sweep.dims if d != axis]
-    title = f"Sweep '{sweep.name}': stable between r_lo and r_hi\n" + ", ".join(fixed)
+    n_clipped = int(np.any(clipped, axis=-1).sum())
+    clip = (f"; the window clips it at {n_clipped} of {clipped.shape[0]} (×)" if n_clipped else
+            "; the window encloses it")
+    title = f"Sweep '{sweep.name}': stable between r_lo and r_hi{clip}\n" + ", ".join(fixed)
+    r = sweep.axis("r")
     return plot_surfaces(sweep.axis("beta_r"), sweep.axis(axis), r_lo, r_hi,
-                         param_label=_label(axis, followers), style=style, title=title)
+                         param_label=_label(axis, followers), style=style, title=title,
+                         clipped=clipped, r_window=(float(r[0]), float(r[-1])))
 
 
 def one_axis_sweeps(atlas) -> list[str]:

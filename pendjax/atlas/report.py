@@ -12,6 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..conventions import ContinuationEvent
+from . import clipped
 
 
 def describe(atlas, rows: int = 12) -> str:
@@ -70,6 +71,7 @@ def _sweep(s, rows: int) -> list[str]:
                  f"{int(undecided.sum())} undecided grid points")
     if "delta_c" in s.variables:
         lines += [f"  {_critical_text(s, name)}" for name in ("delta_c", "delta_c_neg")]
+    lines += clipped.lines(s, rows)
     return lines + _table(s, area, exists, undecided, rows)
 
 
@@ -222,6 +224,7 @@ def sweep_json(s) -> dict:
                    "undecided_points": int(s.read("n_undecided").sum()),
                    "multi_interval_columns": int(s.read("multi_interval").astype(bool).sum())},
         "area": _stats(s.read("area"), s.units("area")),
+        "window_clipping": clipped.sweep_json(s),
     }
     for name in ("delta_c", "delta_c_neg"):
         out[name] = _stats(s.read(name), s.units(name)) if name in s.variables else None
@@ -239,7 +242,8 @@ def describe_json(atlas) -> dict:
     `description`, `conditions`, `dims`, `varying`, `ties`, `axes` (axis → `units`, `size`,
     `values`, `tied_to` for a tied axis), `grid` (`beta_r`, `r`: `units`, `size`, `min`, `max`),
     `counts` (conditions with a stable equilibrium; stable, diverged and undecided grid points;
-    columns with several stable intervals), `area`, `delta_c`, `delta_c_neg` (`units`, `count`
+    columns with several stable intervals), `area` (within the window), `window_clipping` (where
+    the window clips the stable set: `pendjax.atlas.clipped.sweep_json`), `delta_c`, `delta_c_neg` (`units`, `count`
     of finite values `of` all, `min`, `max`, `mean`, and for δ_c `reasons`: how many conditions'
     continuations ended in each `ContinuationEvent`, by its lower-case name, `saddle_node` the
     ones found, null where the atlas stores no reason (format version < 4); None where δ_c is not

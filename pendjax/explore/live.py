@@ -44,7 +44,7 @@ from ..atlas.lookup import Lookup
 from ..atlas.spec import AtlasSpec, load_spec, parse_spec
 from ..atlas.store import open_atlas
 from .figures import html_div, js, map_figure, store_data
-from .nodes import SweepNodes, display_codes, node_columns
+from .nodes import SweepNodes, clipping_words, display_codes, node_columns
 
 LIVE_GRID = 48
 """Grid points per axis of the live region (48² answers a move in well under a second)."""
@@ -148,7 +148,10 @@ class LiveRegions:
         return node_columns(state, codes, self.beta_r, self.r,
                             equilibria=(points[:, 0], points[:, 1], kind), r_lo=reg.summary.r_lo,
                             r_hi=reg.summary.r_hi, area=float(reg.summary.area),
-                            counts=tuple(map(int, reg.summary.counts)))
+                            counts=tuple(map(int, reg.summary.counts)),
+                            clipping=clipping_words(reg.summary.edge_points,
+                                                    reg.summary.edge_fraction, self.grid.window,
+                                                    self.grid.shape))
 
 
 class Session:

@@ -20,6 +20,7 @@ sweeps; above either, every k-th grid point along β_r and r is shown (the small
 from __future__ import annotations
 
 import dataclasses
+import html
 import math
 
 import numpy as np
@@ -27,6 +28,7 @@ import numpy as np
 from .. import conventions as cv
 from ..atlas.lookup import Lookup
 from ..atlas.store import SweepData
+from ..clipping import clipping_text
 from ..conventions import EquilibriumKind, Label
 
 MAX_NODE_CELLS = 128 * 128
@@ -105,7 +107,7 @@ def float_list(a) -> list:
 
 def node_columns(state: dict, codes, beta_r, r, *, equilibria, r_lo, r_hi, area: float,
                  counts: tuple[int, int, int], delta_c: tuple[float, float] | None = None,
-                 classified=None) -> dict:
+                 classified=None, clipping: str = "unknown") -> dict:
     """Everything one node's map and readout show, as one row of columns.
 
     **Arguments:** `state` (the JSON-able state of the node, `window.pendjaxExplorer.state()`;
@@ -115,7 +117,8 @@ def node_columns(state: dict, codes, beta_r, r, *, equilibria, r_lo, r_hi, area:
     over the stored grid's β_r (rad/s); `area` (rad²/s); `counts` (stable, diverged, UNDECIDED
     grid points); `delta_c`: (δ_c, δ_c(−)) in rad where stored; `classified`: (labels, margins)
     of the classifier at the shown points (int8 `Label` codes and float32 rad/s, each
-    (nβ', nr')), or None (no classifier: the live app's map).
+    (nβ', nr')), or None (no classifier: the live app's map); `clipping`: where the window clips
+    the node's stable set, in words (`clipping_words`).
 
     **Returns:** the `MAP_KEYS` (one value each), "eq_x_<kind>" / "eq_y_<kind>" (lists),
     "r_lo", "r_hi" (lists) and "readout" (HTML).
@@ -133,14 +136,27 @@ def node_columns(state: dict, codes, beta_r, r, *, equilibria, r_lo, r_hi, area:
         sel = ok & (eq_kind == kind)
         out[f"eq_x_{key}"], out[f"eq_y_{key}"] = eq_beta_r[sel].tolist(), eq_r[sel].tolist()
     out["r_lo"], out["r_hi"] = float_list(r_lo), float_list(r_hi)
-    out["readout"] = summary_html(state["condition"], area, counts, eq_kind, delta_c)
+    out["readout"] = summary_html(state["condition"], area, counts, eq_kind, delta_c, clipping)
     return out
 
 
+def clipping_words(points, fraction, window, shape) -> str:
+    """Where the window clips a node's stable set (its record per side of
+    `pendjax.clipping.SIDES`; `window` ((β_r lo, hi), (r lo, hi)), `shape` the stored grid's),
+    as the readout says it."""
+    text = clipping_text(points, fraction, window, shape)
+    if text == "none":
+        return "window encloses the stable set"
+    if text == "unknown":
+        return "window clipping unknown"
+    return f"⚠ stable set clipped by the window at {text}: area and r_lo/r_hi within the window"
+
+
 def summary_html(cond: dict, area: float, counts: tuple[int, int, int], eq_kind,
-                 delta_c: tuple[float, float] | None) -> str:
+                 delta_c: tuple[float, float] | None, clipping: str = "unknown") -> str:
     """The readout of one condition: the condition (all five axes), the area (rad²/s), δ_c and
-    δ_c(−) where given, the grid-point counts (stable, diverged, UNDECIDED) and the equilibria."""
+    δ_c(−) where given, the grid-point counts (stable, diverged, UNDECIDED), the equilibria and
+    where the window clips the stable set (`clipping`, words)."""
     kinds = np.asarray(eq_kind)
     eqs = ", ".join(f"{int(np.count_nonzero(kinds == k))} {EQUILIBRIUM_MARKERS[k]['legend_label']}"
                     for k in EQ_KEYS)
@@ -156,6 +172,7 @@ def summary_html(cond: dict, area: float, counts: tuple[int, int, int], eq_kind,
     lines.append(f"grid points: {n_stable} stable, {n_diverged} diverged, "
                  f"{n_undecided} undecided")
     lines.append(f"equilibria: {eqs}")
+    lines.append(html.escape(clipping))
     return "<br>".join(lines)
 
 
@@ -206,6 +223,8 @@ class SweepNodes:
         self.codes = display_codes(flat("labels", self.grid_shape)[:, ::k, ::k], self.exists)
         self.r_lo, self.r_hi = flat("r_lo", (self.grid_shape[0],)), flat("r_hi", (self.grid_shape[0],))
         self.area = flat("area", ())
+        self.window = tuple((float(a[0]), float(a[-1])) for a in (self.beta_r_full, sweep.axis("r")))
+        self.edges = (flat("edge_points", (4,)), flat("edge_fraction", (4,)))
         self.counts = np.stack([flat(f"n_{c}", ()) for c in ("stable", "diverged", "undecided")], -1)
         self.eq = [np.asarray(sweep.read(v)).reshape(self.size, -1)
                    for v in ("eq_beta_r", "eq_r", "eq_kind")]
@@ -251,7 +270,9 @@ class SweepNodes:
                            equilibria=[e[n] for e in self.eq], r_lo=self.r_lo[n],
                            r_hi=self.r_hi[n], area=float(self.area[n]),
                            counts=tuple(map(int, self.counts[n])), delta_c=delta_c,
-                           classified=self.classified(n))
+                           classified=self.classified(n),
+                           clipping=clipping_words(self.edges[0][n], self.edges[1][n], self.window,
+                                                   self.grid_shape))
         out["delta_c"] = [None if delta_c is None or not math.isfinite(v) else v
                           for v in (delta_c or (math.nan, math.nan))]
         idx = self.index(n)

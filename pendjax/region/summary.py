@@ -18,6 +18,7 @@ import jax.numpy as jnp
 from .._batch import blockwise
 from .._types import Column, GridLabels, Mask, Scalar
 from .._validate import is_traced
+from ..clipping import edge_record
 from ..conventions import Outcome, UndecidedReason
 from ..equilibrium import Equilibria
 from ..grid import StateGrid
@@ -45,9 +46,11 @@ class RegionSummary(eqx.Module):
       r-intervals [lo, hi] of each column, bounded as `r_lo`/`r_hi` are, ascending; NaN-padded.
     - `n_intervals`: (..., nβ) int32 number of stable intervals of each column (may exceed M).
     - `multi_interval`: (..., nβ) bool, the column holds more than one stable interval.
-    - `area`: (...,) stable area inside the window, rad·rad/s: each column's stable length (with
+    - `area`: (...,) stable area within the window, rad·rad/s: each column's stable length (with
       the boundary crossings above: sub-cell accurate where the separatrix is available, otherwise
-      equivalent to counting cells) integrated over β_r by the trapezoidal rule.
+      equivalent to counting cells) integrated over β_r by the trapezoidal rule. Where the window
+      clips the stable set (`clipped`) the area, `r_lo`/`r_hi` and `intervals` are those of the
+      part within the window.
     - `counts`: (..., 3) int32 numbers of grid points [stable, DIVERGED, UNDECIDED]
       (`COUNT_ORDER`).
     - `unexplained`: (...,) int32 (method "both"; else None): cells whose corner labels differ
@@ -55,6 +58,11 @@ class RegionSummary(eqx.Module):
       between grid and separatrix by more than one cell (0 when they agree). Disagreements within
       one cell are expected: near the boundary the grid's fixed-step RK4 may put a point on the
       other side of a curve passing a fraction of a cell away.
+    - `edge_points`: (..., 4) int32 stable grid points on each side of the window, in the order
+      of `pendjax.clipping.SIDES` (β_r lo, β_r hi, r lo, r hi); > 0: the stable set goes on
+      beyond the window there. `edge_fraction`: (..., 4) the stable share of each side's length
+      (`pendjax.clipping.edge_record`).
+    - `clipped` (a property): (..., 4) bool, `edge_points > 0`.
     """
 
     r_lo: Column
@@ -65,6 +73,13 @@ class RegionSummary(eqx.Module):
     area: Scalar
     counts: jax.Array
     unexplained: jax.Array | None = None
+    edge_points: jax.Array | None = None
+    edge_fraction: jax.Array | None = None
+
+    @property
+    def clipped(self) -> Mask | None:
+        """(..., 4) bool: the window clips the stable set at each side (`edge_points > 0`)."""
+        return None if self.edge_points is None else self.edge_points > 0
 
 
 class LabelStats(eqx.Module):
@@ -282,9 +297,11 @@ def summarise_one(labels, prepared: Prepared, options: RegionOptions) -> RegionS
     else:
         out = by_columns(columns, labels, cross)
     r_lo, r_hi, length, intervals, n_intervals, counts = out
+    edge_points, edge_fraction = edge_record(labels >= 0, jnp, dtype)
     return RegionSummary(r_lo=r_lo, r_hi=r_hi, intervals=intervals, n_intervals=n_intervals,
                          multi_interval=n_intervals > 1, area=column_area(length, grid),
-                         counts=jnp.sum(counts, axis=0), unexplained=bad)
+                         counts=jnp.sum(counts, axis=0), unexplained=bad,
+                         edge_points=edge_points, edge_fraction=edge_fraction)
 
 
 def area_one(model, cond, options: RegionOptions, stable) -> jax.Array:

@@ -1,7 +1,7 @@
 """The atlas HDF5 format: the one package that writes and reads it (numpy and h5py only).
 
 An atlas file holds one group per sweep; each group is a netCDF-4-compatible set of h5py dimension
-scales (the condition axes, `beta_r`, `r`, `slot`, `eig`, `interval`) and the variables of
+scales (the condition axes, `beta_r`, `r`, `slot`, `eig`, `interval`, `side`) and the variables of
 `VARIABLES`, so `xarray.open_dataset(path, engine="h5netcdf", group=NAME)` opens a sweep with named
 dimensions.
 A file is complete only when its root attribute `complete` is 1; a build writes `<name>.part` and
@@ -25,10 +25,11 @@ from .check import check_layout
 from .lock import OutputLock
 from .reader import AtlasFile, SweepData, open_atlas, progress
 from .schema import (FORMAT, FORMAT_VERSION, INDEX_AXES, JOBS, VARIABLES, Axis, GroupLayout, Var,
-                     job_variables, undecided_per_column)
+                     SIDE_COUNT, edge_variables, job_variables, undecided_per_column)
 from .writer import AtlasWriter
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "INDEX_AXES", "JOBS", "LOCK_SUFFIX", "PART_SUFFIX",
            "VARIABLES", "AtlasError", "AtlasFile", "AtlasWriter", "Axis", "GroupLayout",
-           "OutputLock", "SweepData", "Var", "check_layout", "final_path", "job_variables",
-           "open_atlas", "progress", "temporary_path", "undecided_per_column"]
+           "OutputLock", "SIDE_COUNT", "SweepData", "Var", "check_layout", "edge_variables",
+           "final_path", "job_variables", "open_atlas", "progress", "temporary_path",
+           "undecided_per_column"]

@@ -12,7 +12,7 @@ from ... import conventions as cv
 from ...conventions import NO_SLOT
 from ..errors import AtlasError
 from . import integrity
-from .schema import INDEX_AXES, SLOT_CODED, V1_NO_SLOT, VARIABLES
+from .schema import INDEX_AXES, SIDE_COUNT, SLOT_CODED, V1_NO_SLOT, VARIABLES, index_axes
 
 RAW_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError)
 """What h5py and numpy raise on a damaged or forged file; readers turn them into `AtlasError`."""
@@ -83,7 +83,6 @@ def _group_layout(f: h5py.File, name: str, version: int, complete: bool, where: 
              and all(lead in dims for lead in ties.values()),
              f"attributes dims={' '.join(dims)!r} ties={' '.join(map('='.join, ties.items()))!r} "
              f"do not name each condition axis once, in the order {', '.join(cv.CONDITION_NAMES)}")
-    index_axes = tuple(INDEX_AXES) if version >= 3 else ("slot", "eig")
     known = {*cv.CONDITION_NAMES, "beta_r", "r", *INDEX_AXES, *VARIABLES}
     unstored = 0
     for key, d in g.items():
@@ -110,15 +109,17 @@ def _group_layout(f: h5py.File, name: str, version: int, complete: bool, where: 
         _require(d.shape == (sizes[lead],) and d.dtype.kind == "f",
                  f"a tied axis must be {sizes[lead]} finite floats along {lead}; got {d.dtype} "
                  f"{d.shape}")
-    for axis in index_axes:
+    for axis in index_axes(version):
         where[0] = f"{name}/{axis}"
         d = _dataset(g, axis)
         _require(d.ndim == 1 and d.dtype.kind in "iu",
                  "an index axis must hold the integers 0, 1, ..., n-1")
         sizes[axis] = d.size
-    _require(sizes["eig"] == 2 and sizes["slot"] >= 1 and sizes.get("interval", 1) >= 1,
+    _require(sizes["eig"] == 2 and sizes["slot"] >= 1 and sizes.get("interval", 1) >= 1
+             and sizes.get("side", SIDE_COUNT) == SIDE_COUNT,
              f"index axes slot ({sizes['slot']}), eig ({sizes['eig']}), interval "
-             f"({sizes.get('interval', '-')}): expected >= 1, 2, >= 1 values")
+             f"({sizes.get('interval', '-')}), side ({sizes.get('side', '-')}): expected >= 1, 2, "
+             f">= 1, {SIDE_COUNT} values")
     critical = "critical_done" in g
     for var_name, var in VARIABLES.items():
         if var.since > version or (var.job == "critical" and not critical):

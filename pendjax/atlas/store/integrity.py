@@ -206,6 +206,22 @@ def check_invariants(v: dict[str, np.ndarray], grid: tuple[int, int], complete: 
         _critical(v, v["critical_done"] == 1)
 
 
+def _edges(v, done, nb: int, nr: int) -> None:
+    """The window's clipping record of the written conditions: points within each side's
+    (nr, nr, nβ, nβ), fractions in [0, 1], > 0 exactly where a side holds a stable point, and
+    none without a stable point in the grid."""
+    points, fraction = v["edge_points"][done], v["edge_fraction"][done]
+    of = np.array([nr, nr, nb, nb])
+    require(np.all((points >= 0) & (points <= of)), f"counts outside [0, {nr}] ([0, {nb}] on an r "
+            "side: the points of a side)", "edge_points")
+    require(np.all((fraction >= 0) & (fraction <= 1)), "fractions outside [0, 1] (or NaN)",
+            "edge_fraction")
+    require(np.array_equal(points > 0, fraction > 0), "not > 0 exactly where edge_points is",
+            "edge_fraction")
+    require(np.all((points.max(-1, initial=0) == 0) | (v["n_stable"][done] > 0)),
+            "stable points on the window's edge of a condition without stable points", "edge_points")
+
+
 def _region(v, done, nb: int, nr: int) -> None:
     points = nb * nr
     counts = ("n_stable", "n_diverged", "n_undecided")
@@ -243,6 +259,8 @@ def _region(v, done, nb: int, nr: int) -> None:
                 "min(n_intervals, M) of each column", "interval_lo")
         require(not np.any(ihi[..., :-1] > ilo[..., 1:]), "intervals are not ascending and "
                 "disjoint", "interval_lo")
+    if "edge_points" in v:
+        _edges(v, done, nb, nr)
     stable = v["eq_kind"] == EquilibriumKind.STABLE
     require(np.array_equal(v["exists"][done] == 1, stable.any(-1)[done]), "not 1 exactly where "
             "an equilibrium is stable (eq_kind)", "exists")

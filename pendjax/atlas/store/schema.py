@@ -14,11 +14,12 @@ from collections.abc import Mapping
 import numpy as np
 
 from ... import conventions as cv
+from ...clipping import SIDE_LONG_NAMES, SIDES, edge_record
 from ...conventions import NO_SLOT, EquilibriumKind, Outcome
 from .. import provenance
 
 FORMAT = "pendjax-atlas"
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 """Root attributes `format` and `format_version`: readers refuse other names and newer versions.
 Version 2 marks an empty slot (`eq_kind`) and no primary equilibrium (`primary`) with `NO_SLOT`
 (−4); version 1 marked both with −1 (`V1_NO_SLOT`). Version 3 adds the stable intervals of each
@@ -26,7 +27,9 @@ column (`interval_lo`, `interval_hi`, `n_intervals`), its UNDECIDED count (`n_un
 Fletcher-32 checksums on every dataset and the CF and provenance attributes; `SweepData.read`
 derives the new variables of an older file (`SweepData._derived`). Version 4 adds a checksum of
 the attributes of every object (`integrity.ATTRIBUTES_SHA256`) and why each δ_c is NaN
-(`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason)."""
+(`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason). Version 5
+adds where the window clips each condition's stable set (`edge_points`, `edge_fraction` along the
+`side` index axis, `pendjax.clipping`), derived from the labels for an older file."""
 
 LIBVER = ("v110", "v110")
 """HDF5 object formats of the files written (HDF5 ≥ 1.10 reads them): their object headers and
@@ -43,8 +46,10 @@ V1_NO_SLOT = -1
 """Format version 1's code of an empty slot in `eq_kind` and of no primary equilibrium in
 `primary`; `SweepData.read` translates it to `NO_SLOT`, so a version 1 file reads as version 2."""
 
-DERIVED = ("interval_lo", "interval_hi", "n_intervals", "n_undecided_column")
-"""The version 3 variables `SweepData.read` derives for an older file (`SweepData._derived`)."""
+DERIVED = ("interval_lo", "interval_hi", "n_intervals", "n_undecided_column", "edge_points",
+           "edge_fraction")
+"""The version 3 and 5 variables `SweepData.read` derives for an older file
+(`SweepData._derived`)."""
 
 SLOT_CODED = ("eq_kind", "primary")
 """The variables whose "no slot" code changed from `V1_NO_SLOT` (version 1) to `NO_SLOT`."""
@@ -59,18 +64,32 @@ ROOT_TEXT = ("Conventions", "title", "source", "references", "history", "created
 
 INDEX_AXES = {"slot": "equilibrium slot (sorted by beta_r)",
               "eig": "eigenvalue index (larger real part first)",
-              "interval": "stable r-interval of a column (ascending r)"}
-"""The integer index dimensions (values 0..n−1) and their long names; `interval` from version 3."""
+              "interval": "stable r-interval of a column (ascending r)",
+              "side": "side of the analysis window: " + ", ".join(
+                  f"{k} {name}" for k, name in enumerate(SIDE_LONG_NAMES))}
+"""The integer index dimensions (values 0..n−1) and their long names; `interval` from version 3,
+`side` (`len(SIDES)` values) from version 5 (`index_axes`)."""
+INDEX_SINCE = {"interval": 3, "side": 5}
+"""The format version that introduced each index axis (the others: version 1)."""
+SIDE_COUNT = len(SIDES)
+"""The size of the `side` index axis: the window's four sides (`pendjax.clipping.SIDES`)."""
+
+
+def index_axes(version: int) -> tuple[str, ...]:
+    """The index axes a file of format `version` holds."""
+    return tuple(k for k in INDEX_AXES if INDEX_SINCE.get(k, 1) <= version)
 
 _EXTRA_DIMS = {"cond": (), "cond+beta_r": ("beta_r",), "cond+beta_r+interval": ("beta_r", "interval"),
-               "cond+grid": ("beta_r", "r"), "cond+slot": ("slot",), "cond+slot+eig": ("slot", "eig")}
+               "cond+grid": ("beta_r", "r"), "cond+slot": ("slot",), "cond+slot+eig": ("slot", "eig"),
+               "cond+side": ("side",)}
 """The dimensions a shape kind of `Var.dims` adds after the condition dimensions."""
 
 
 @dataclasses.dataclass(frozen=True)
 class Var:
     """One stored variable: `dims` is a shape kind ("cond", "cond+beta_r", "cond+beta_r+interval",
-    "cond+grid", "cond+slot", "cond+slot+eig", "reduced" = the condition dims without `delta`).
+    "cond+grid", "cond+slot", "cond+slot+eig", "cond+side", "reduced" = the condition dims without
+    `delta`).
 
     - `flags`: the codes of the variable, written as CF `flag_values`/`flag_meanings`: a code
       enumeration, or (value, meaning) pairs; `slots`: the slot indices 0..K−1 are codes too.
@@ -144,7 +163,14 @@ VARIABLES: Mapping[str, Var] = {
                               since=3),
     "multi_interval": Var("cond+beta_r", "i1", 0, "1",
                           "1 where a column's stable points form more than one interval", flags=_MASK),
-    "area": Var("cond", "f", np.nan, "rad^2/s", "area of the stable region inside the window"),
+    "area": Var("cond", "f", np.nan, "rad^2/s", "area of the stable region within the window "
+                "(of its part within the window where edge_points > 0)"),
+    "edge_points": Var("cond+side", "i2", -1, "1",
+                       "stable grid points on each side of the window (> 0: the stable set goes "
+                       "on beyond the window there, the window clips it)", since=5),
+    "edge_fraction": Var("cond+side", "f", np.nan, "1",
+                         "stable share of the length of each side of the window (an end point of "
+                         "the side counts half a grid step)", since=5),
     "exists": Var("cond", "i1", 0, "1", "1 where a stable equilibrium exists (in the escape box)",
                   flags=_MASK),
     "primary": Var("cond", "i1", NO_SLOT, "1",
@@ -186,6 +212,13 @@ JOBS = {"region": "done", "critical": "critical_done"}
 def job_variables(job: str) -> tuple[str, ...]:
     """The variables job `job` writes (its done mask aside)."""
     return tuple(k for k, v in VARIABLES.items() if v.job == job and k != JOBS[job])
+
+
+def edge_variables(labels) -> dict[str, np.ndarray]:
+    """`edge_points` (int16) and `edge_fraction` (float64) of grid labels (..., nβ, nr)
+    (`pendjax.clipping.edge_record` of the stable points, labels ≥ 0)."""
+    points, fraction = edge_record(np.asarray(labels) >= 0)
+    return {"edge_points": points.astype(np.int16), "edge_fraction": fraction}
 
 
 def undecided_per_column(labels) -> np.ndarray:

@@ -24,7 +24,7 @@ from .files import Closing, h5open, h5read, h5write, temporary_path
 from .lock import OutputLock, writer_lock
 from .reader import count_done, open_checked
 from .schema import (CONVENTIONS, DEPENDENCIES, FORMAT, FORMAT_VERSION, INDEX_AXES, JOBS,
-                     REFERENCES, VARIABLES, Axis, GroupLayout, as_text, job_variables)
+                     REFERENCES, SIDE_COUNT, VARIABLES, Axis, GroupLayout, as_text, job_variables)
 
 
 def dependency_versions() -> dict[str, str]:
@@ -49,7 +49,7 @@ def _create_group(f: h5py.File, layout: GroupLayout, intervals: int) -> None:
     g.attrs["dims"] = " ".join(a.name for a in layout.dims)
     g.attrs["ties"] = " ".join(f"{a.name}={a.along}" for a in layout.tied)
     g.attrs["n_conditions"] = math.prod(layout.shape)
-    sizes = {"slot": layout.slots, "eig": 2, "interval": intervals}
+    sizes = {"slot": layout.slots, "eig": 2, "interval": intervals, "side": SIDE_COUNT}
     scales = [*layout.dims, layout.beta_r, layout.r,
               *(Axis(k, np.arange(n, dtype="i4"), "1", INDEX_AXES[k]) for k, n in sizes.items())]
     for ax in scales:
