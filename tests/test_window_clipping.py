@@ -9,6 +9,7 @@ the window's clipped sides integrated with scipy's adaptive RK45.
 
 import json
 
+import h5py
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -227,3 +228,17 @@ def test_atlas_info_plots_and_explorer_say_which_conditions_are_clipped(car, cap
         np.testing.assert_array_equal(atlas["delta"].read("edge_points").reshape(2, 4), points)
     assert main(["atlas", "info", str(older)]) == 0
     assert f"stable set clipped by the window at {clipped}/2 conditions" in capsys.readouterr().out
+
+
+def test_a_record_that_contradicts_the_grid_is_refused_naming_the_dataset(car, tmp_path):
+    for name, forge, match in (
+            ("edge_points", lambda v: v + 20, r"delta/edge_points: counts outside \[0, 13\]"),
+            ("edge_fraction", lambda v: np.where(v > 0, 0.0, 0.5),
+             r"delta/edge_fraction: not > 0 exactly where edge_points is")):
+        forged = tmp_path / f"{name}.h5"
+        forged.write_bytes(car.read_bytes())
+        with h5py.File(forged, "r+") as f:
+            d = f["delta"][name]
+            d[...] = forge(d[...])
+        with pytest.raises(store.AtlasError, match=match):
+            store.open_atlas(forged)

@@ -31,7 +31,7 @@ STYLES = ("lines", "map", "surface")
 DEFAULT_STYLE = "lines"
 
 TOP, BOTTOM = "r_hi (top surface)", "r_lo (bottom surface)"
-CLIPPED = "× window's edge: the stable set goes on beyond it"
+CLIPPED = "on the window's edge: the stable set goes on beyond it"
 MARK = dict(marker="x", color="black", s=22, linewidths=1.0, zorder=5)
 """The matplotlib `scatter` arguments of the × marks of `clip_marks`."""
 
