@@ -93,3 +93,4 @@ def test_the_readme_command_lines_run(tmp_path):
         assert done.returncode == 0, f"{line!r} failed: {done.stderr[-2000:]}"
         assert "Traceback" not in done.stderr
     assert (tmp_path / "atlas" / "tiny.h5").exists() and (tmp_path / "out" / "tiny.html").exists()
+    assert (tmp_path / "out" / "c" / "pjx_atlas.h").exists() and (tmp_path / "out" / "c" / "pjx_atlas.c").exists()
