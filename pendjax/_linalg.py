@@ -76,17 +76,25 @@ def _twice(v):
     return v, v
 
 
-def newton(fun, x0, iters: int, max_step):
-    """Damped Newton iterations x ← x − J⁻¹ f(x), each step clipped component-wise to `max_step`."""
+def newton_linearised(linearise, x0, iters: int, max_step):
+    """Damped Newton iterations x ← x − J⁻¹ f(x), each step clipped component-wise to `max_step`,
+    on the map `linearise(x)` = (f(x), L(x)) with J = ∂f/∂x = L(x)[..., :n] (n = x's size; L may
+    hold more columns, e.g. the derivative along a parameter): (x, f(x), L(x)) at the last
+    iterate. One loop body of `iters` + 1 passes (the last one evaluates without stepping), so
+    the model's derivative code is traced once and the caller needs no second linearisation."""
+    n = x0.shape[-1]
 
-    def step(_, x):
-        fx, J = value_and_jacobian(fun, x)
-        dx = solve_small(J, -fx)
+    def step(i, carry):
+        x, _, _ = carry
+        fx, L = linearise(x)
+        dx = solve_small(L[..., :n], -fx)
         dx = jnp.where(jnp.isfinite(dx), dx, 0.0)
         scale = jnp.max(jnp.abs(dx) / max_step)
-        return x + dx / jnp.maximum(1.0, scale)
+        return jnp.where(i < iters, x + dx / jnp.maximum(1.0, scale), x), fx, L
 
-    return jax.lax.fori_loop(0, iters, step, x0)
+    f0, L0 = jax.eval_shape(linearise, x0)
+    init = (x0, jnp.zeros(f0.shape, f0.dtype), jnp.zeros(L0.shape, L0.dtype))
+    return jax.lax.fori_loop(0, iters + 1, step, init)
 
 
 def implicit_root(fun, x_root, jacobian=None):
@@ -97,5 +105,8 @@ def implicit_root(fun, x_root, jacobian=None):
     x₀, or `jacobian` if given (a solver's last Jacobian, at an iterate within its tolerance of x₀).
     """
     x0 = jax.lax.stop_gradient(x_root)
-    J = jax.jacfwd(fun)(x0) if jacobian is None else jacobian
-    return x0 - solve_small(jax.lax.stop_gradient(J), fun(x0))
+    if jacobian is None:
+        value, jacobian = value_and_jacobian(fun, x0)  # one pass: fun is traced once
+    else:
+        value = fun(x0)
+    return x0 - solve_small(jax.lax.stop_gradient(jacobian), value)

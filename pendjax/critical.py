@@ -23,7 +23,8 @@ import numpy as np
 
 from . import _display
 from ._batch import batched
-from ._linalg import implicit_root, newton, solve_small, tolerance, trace_det, value_and_jacobian
+from ._linalg import (implicit_root, newton_linearised, solve_small, tolerance, trace_det,
+                      value_and_jacobian)
 from ._validate import is_traced
 from .conventions import ContinuationEvent
 from .dynamics import AbstractModel
@@ -116,10 +117,10 @@ def _follow(model, cond, side, target, options: ContinuationOptions, start=None,
 
     delta0 = jnp.zeros(1, dtype) if start is None else jnp.asarray(start, dtype)[2:3]
     guess = jnp.zeros(2, dtype) if start is None else jnp.asarray(start, dtype)[:2]
-    x0 = newton(lambda x: F(jnp.concatenate([x, delta0])), guess, 30,
-                jnp.array([0.05, 0.15], dtype))
+    # Newton in (β_r, r) at δ0 on the 2×3 linearisation of F, which the tangent below needs too
+    x0, F0, A0 = newton_linearised(lambda x: value_and_jacobian(F, jnp.concatenate([x, delta0])),
+                                   guess, 30, jnp.array([0.05, 0.15], dtype))
     z0 = jnp.concatenate([x0, delta0])
-    F0, A0 = value_and_jacobian(F, z0)
     tr0, det0 = trace_det(A0[:, :2])
     start_ok = (jnp.max(jnp.abs(F0)) < tol) & ((tr0 < 0) & (det0 > 0) if events else True)
     t0 = tangent(A0, jnp.array([0.0, 0.0, side], dtype))
@@ -248,12 +249,13 @@ def primary_one(model: AbstractModel, cond: Condition,
     frac = jnp.where(span != 0, (sg_cond.delta - z_prev[2]) / jnp.where(span != 0, span, 1.0), 1.0)
     guess = z_prev[:2] + jnp.clip(frac, 0.0, 1.0) * (z[:2] - z_prev[:2])
     f_sg = lambda x: sg_model.rhs(x, sg_cond)
-    x = newton(f_sg, guess, 8, jnp.array([0.05, 0.15], dtype))
-    fx, J = value_and_jacobian(f_sg, x)
+    x, fx, J = newton_linearised(lambda y: value_and_jacobian(f_sg, y), guess, 8,
+                                 jnp.array([0.05, 0.15], dtype))
     tr, det = trace_det(J)
     stable = (tr < 0) & (det > 0) & (jnp.max(jnp.abs(fx)) < tolerance(dtype))
     exists = ((status == _REACHED) | at_zero & (status != _OTHER_EVENT)) & stable
-    x = implicit_root(lambda y: model.rhs(y, cond), jnp.where(exists, x, jnp.zeros_like(x)))
+    x = implicit_root(lambda y: model.rhs(y, cond), jnp.where(exists, x, jnp.zeros_like(x)),
+                      jacobian=jnp.where(exists, J, jnp.eye(2, dtype=dtype)))
     return PrimaryEquilibrium(point=jnp.where(exists, x, jnp.array(jnp.nan, dtype)), exists=exists)
 
 

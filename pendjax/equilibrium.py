@@ -5,7 +5,8 @@ reduces to the sign changes of one scalar over the β_r window: all brackets are
 (vmapped bisection, then a Newton step on the full 2-D system; no Python loop), each bracket gives
 one root, sorted by β_r in a fixed number of slots, and each root gets its Jacobian eigenvalues and
 type. Gradients of the roots with respect to the condition and to every model parameter come from
-the implicit function theorem (`implicit_root`), not from unrolling Newton.
+the implicit function theorem (one Newton step from the stop-gradient root, as in
+`implicit_root`), not from unrolling Newton.
 
 `equilibria_one(model, cond, options)` is the per-condition kernel; `equilibria` its batch function.
 """
@@ -21,7 +22,7 @@ import numpy as np
 
 from . import _display
 from ._batch import batched
-from ._linalg import eig2, implicit_root, kind_of, tolerance, value_and_jacobian
+from ._linalg import eig2, kind_of, solve_small, tolerance, value_and_jacobian
 from ._types import Eigenvalues, Kinds, Mask, Points
 from ._validate import is_traced
 from .conventions import EquilibriumKind
@@ -88,9 +89,9 @@ class Equilibrium(NamedTuple):
                 f"r = {_display.clean(self.r):+.4g} rad/s, λ = {lam} 1/s")
 
 
-def _bisect(g, a, b, iters):
-    """Bisection for a sign change of the scalar g on [a, b] (vectorised over brackets)."""
-    ga = g(a)
+def _bisect(g, a, b, ga, iters):
+    """Bisection for a sign change of the scalar g on [a, b] (vectorised over brackets), `ga` =
+    g(a) (the caller's samples: g is traced once, in the loop body)."""
 
     def step(_, ab):
         a, b, ga = ab
@@ -106,6 +107,13 @@ def _bisect(g, a, b, iters):
 def equilibria_one(model: AbstractModel, cond: Condition,
                    options: EquilibriumOptions) -> Equilibria:
     """The equilibria of one condition inside `options.window` (the kernel of `equilibria`)."""
+    return equilibria_and_jacobians(model, cond, options)[0]
+
+
+def equilibria_and_jacobians(model: AbstractModel, cond: Condition,
+                             options: EquilibriumOptions) -> tuple[Equilibria, jax.Array]:
+    """`equilibria_one` and the Jacobians ∂f/∂x (K, 2, 2) at its valid slots' points (any value,
+    NaN included, in the other slots), for stages that need them (computed once here)."""
     (b0, b1), (r0, r1) = options.window
     scan, max_points = options.scan, options.max_points
     dtype = jnp.result_type(cond.vx)
@@ -122,15 +130,25 @@ def equilibria_one(model: AbstractModel, cond: Condition,
     change = sgn[:-1] != sgn[1:]
     idx = jnp.argsort(jnp.where(change, jnp.arange(scan - 1), scan))[:max_points]
     has = change[idx]
-    beta = _bisect(g, bs[idx], bs[idx + 1], options.iters)
+    beta = _bisect(g, bs[idx], bs[idx + 1], gs[idx], options.iters)
     curve = model.equilibrium_curve(beta, cond)
-    polished = jax.vmap(lambda x: implicit_root(fun, x))(curve)
-    # keep the Newton polish only where it stays in the bracket (a singular Jacobian, i.e. a
-    # non-isolated equilibrium, would throw it away)
     step = bs[1] - bs[0]
-    near = jnp.all(jnp.isfinite(polished), axis=-1) & (jnp.abs(polished[:, 0] - curve[:, 0]) <= step)
-    pts = jnp.where(near[:, None], polished, curve)
-    values, J = jax.vmap(lambda x: value_and_jacobian(fun, x))(pts)
+
+    def polish(i, carry):
+        # pass 0 at the bisection root: the implicit-function Newton step (`implicit_root`);
+        # pass 1 at the kept point: its residual and Jacobian. One body: the model's derivative
+        # code is traced once.
+        x, _, _ = carry
+        fx, Jx = jax.vmap(lambda y: value_and_jacobian(fun, y))(x)
+        polished = x - solve_small(jax.lax.stop_gradient(Jx), fx)
+        # keep the Newton polish only where it stays in the bracket (a singular Jacobian, i.e. a
+        # non-isolated equilibrium, would throw it away)
+        near = jnp.all(jnp.isfinite(polished), axis=-1) & (jnp.abs(polished[:, 0] - curve[:, 0]) <= step)
+        return jnp.where(i == 0, jnp.where(near[:, None], polished, curve), x), fx, Jx
+
+    zeros = jnp.zeros_like(curve)
+    pts, values, J = jax.lax.fori_loop(0, 2, polish, (jax.lax.stop_gradient(curve), zeros,
+                                                      jnp.stack([zeros, zeros], -1)))
     res = jnp.max(jnp.abs(values), axis=-1)
     inside = (pts[:, 0] >= b0) & (pts[:, 0] <= b1) & (pts[:, 1] >= r0) & (pts[:, 1] <= r1)
     valid = has & inside & (res < tolerance(dtype)) & jnp.all(jnp.isfinite(pts), axis=-1)
@@ -142,7 +160,7 @@ def equilibria_one(model: AbstractModel, cond: Condition,
         kind=jnp.where(valid, kind_of(J), int(EquilibriumKind.NONE)).astype(jnp.int8),
         eigvals=jnp.where(valid[:, None], eig2(J), nan),
         valid=valid,
-    )
+    ), J
 
 
 _equilibria = batched(equilibria_one)

@@ -99,18 +99,24 @@ def horizon_steps(eigvals, kind, valid, dt_max, k_slow, t_min, t_max, rho):
     return dt, jnp.ceil(T / dt).astype(jnp.int32)
 
 
-def certificates_one(model, cond, eq: Equilibria, options: Preparation, *, rings: int = 20,
-                     angles: int = 64, margin: float = 0.5, rho: float = 0.5) -> Certificates:
+def certificates_one(model, cond, eq: Equilibria, options: Preparation, *, jacobians=None,
+                     rings: int = 20, angles: int = 64, margin: float = 0.5,
+                     rho: float = 0.5) -> Certificates:
     """Certificates and horizon of one condition whose equilibria are `eq` (exact functions, in
     the condition's dtype), with the window, step, horizon and certified radius of `options`.
-    `rings` × `angles` sample points verify each level, with margin κ = `margin`; the RK4 step is
-    at most ρ/|λ|_max (`rho`)."""
+    `jacobians` (K, 2, 2): ∂f/∂x at `eq`'s points, as `equilibria_and_jacobians` gives them
+    (computed here when None). `rings` × `angles` sample points verify each level, with margin
+    κ = `margin`; the RK4 step is at most ρ/|λ|_max (`rho`)."""
     prep = options.prepare
     k_slow, t_min, t_max = prep.horizon
     f = lambda x: model.rhs(x, cond)
     stable = eq.valid & (eq.kind == _STABLE)
     safe = jnp.where(stable[:, None], eq.points, 0.0)
-    A = jax.vmap(jax.jacfwd(f))(safe)
+    if jacobians is None:
+        A = jax.vmap(jax.jacfwd(f))(safe)
+    else:  # −I in the other slots (their P and level are dropped below): finite, so no NaN
+        # reaches a gradient through the masks
+        A = jnp.where(stable[:, None, None], jacobians, -jnp.eye(2, dtype=safe.dtype))
     P = lyapunov_matrix(A)
     widths = options.window.widths
     level = jax.vmap(lambda x0, p: _certified_level(f, x0, p, widths, prep.cert_radius, rings,

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 
 from ..conventions import NO_SLOT, EquilibriumKind
 from ..critical import primary_one
-from ..equilibrium import Equilibria, equilibria_one
+from ..equilibrium import Equilibria, equilibria_and_jacobians
 from ..grid import Window
 from ..options import ContinuationOptions, Preparation
 from .certificates import Certificates, certificates_one
@@ -56,17 +56,23 @@ def primary_slot(eq: Equilibria, point, exists, window: Window, tol: float = 1e-
 
 def certify_one(model, cond, options: Preparation) -> Certified:
     """Equilibria (over the escape box) and certificates of one condition."""
-    eq = equilibria_one(model, cond, options.equilibrium_options())
-    return Certified(equilibria=eq, certificates=certificates_one(model, cond, eq, options))
+    return _certify_with_jacobians(model, cond, options)[0]
+
+
+def _certify_with_jacobians(model, cond, options: Preparation):
+    """`certify_one` and the Jacobians at the equilibria (`equilibria_and_jacobians`)."""
+    eq, J = equilibria_and_jacobians(model, cond, options.equilibrium_options())
+    return Certified(equilibria=eq, certificates=certificates_one(model, cond, eq, options,
+                                                                  jacobians=J)), J
 
 
 def prepare_one(model, cond, options: Preparation) -> Prepared:
     """Equilibria, primary slot, certificates and (where `options.separatrices`) separatrices of
-    one condition."""
-    certified = certify_one(model, cond, options)
+    one condition; the Jacobians at the equilibria are computed once and passed on."""
+    certified, J = _certify_with_jacobians(model, cond, options)
     eq = certified.equilibria
     primary = primary_one(model, cond, ContinuationOptions(window=options.window))
-    sep = separatrices_one(model, cond, options, eq) if options.separatrices else None
+    sep = separatrices_one(model, cond, options, eq, jacobians=J) if options.separatrices else None
     return Prepared(equilibria=eq,
                     primary=primary_slot(eq, primary.point, primary.exists, options.window),
                     certificates=certified.certificates, separatrix=sep)

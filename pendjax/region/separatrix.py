@@ -22,7 +22,7 @@ import numpy as np
 from .._batch import batched
 from .._linalg import stable_direction
 from ..conventions import NO_SLOT, EquilibriumKind
-from ..equilibrium import Equilibria, equilibria_one
+from ..equilibrium import Equilibria, equilibria_and_jacobians
 from ..grid import StateGrid
 from ..options import Preparation, RegionOptions
 from .integrate import rk4_step
@@ -48,15 +48,17 @@ class Separatrix(eqx.Module):
     h: float = eqx.field(static=True, default=1.0 / 128)
 
 
-def separatrices_one(model, cond, options: Preparation, eq: Equilibria | None = None) -> Separatrix:
+def separatrices_one(model, cond, options: Preparation, eq: Equilibria | None = None, *,
+                     jacobians=None) -> Separatrix:
     """The saddles' stable manifolds of one condition across `options.window`, with
     `options.prepare.separatrix` (`SeparatrixOptions`), stopped at the escape box.
 
-    `eq` are the condition's equilibria (searched over the escape box when None). Differentiable
-    in `model` and `cond` (a fixed-step `lax.scan`).
+    `eq` are the condition's equilibria (searched over the escape box when None) and `jacobians`
+    (K, 2, 2) ∂f/∂x at their points, as `equilibria_and_jacobians` gives them (computed here when
+    None). Differentiable in `model` and `cond` (a fixed-step `lax.scan`).
     """
     if eq is None:
-        eq = equilibria_one(model, cond, options.equilibrium_options())
+        eq, jacobians = equilibria_and_jacobians(model, cond, options.equilibrium_options())
     sep_opts = options.prepare.separatrix
     window, box = options.window, options.escape_window
     h, steps = sep_opts.h, sep_opts.steps
@@ -68,7 +70,11 @@ def separatrices_one(model, cond, options: Preparation, eq: Equilibria | None = 
     saddle = is_saddle[order]
     slot = jnp.where(saddle, order, NO_SLOT).astype(jnp.int32)
     xs = jnp.where(saddle[:, None], eq.points[order], 0.0)
-    J = jax.vmap(jax.jacfwd(f))(xs)
+    if jacobians is None:
+        J = jax.vmap(jax.jacfwd(f))(xs)
+    else:  # diag(1, −1) in the other slots (their curves are dropped): finite, so no NaN
+        # reaches a gradient through the masks
+        J = jnp.where(saddle[:, None, None], jacobians[order], jnp.diag(jnp.array([1.0, -1.0], dtype)))
     v = jax.vmap(stable_direction)(J * W[None, None, :] / W[None, :, None])  # window-scaled
     start = xs[:, None, :] + jnp.stack([v, -v], axis=1) * (sep_opts.eps * W)   # (S, 2, 2)
     x0 = start.reshape(-1, 2)
