@@ -138,7 +138,7 @@ class BranchDiagram:
 
 def _seed_conditions(cond: Condition, deltas):
     return Condition(delta=jnp.asarray(deltas, float), vx=cond.vx, slip_f=cond.slip_f,
-                     slip_r=cond.slip_r, load_shift=cond.load_shift)
+                     slip_r=cond.slip_r, load_shift=cond.load_shift, vx_dot=cond.vx_dot)
 
 
 @jax.jit

@@ -104,6 +104,8 @@ class RearSlipModel(AbstractModel):
         rdot = Mz / v.Iz
         cb = math.cos(beta_r)
         bdot = cb * cb * (FY / (v.m * cond.vx) - v.lr * rdot / cond.vx - r)
+        if cond.vx_dot is not None:  # d/dt atan(v_yr/v_x) with v̇_x ≠ 0 (docs/model.md)
+            bdot = bdot - math.sin(beta_r) * cb * cond.vx_dot / cond.vx
         return jnp.stack([bdot, rdot], axis=-1)
 
     def equilibrium_curve(self, beta_r, cond: Condition, math: MathOps = EXACT):
@@ -112,11 +114,15 @@ class RearSlipModel(AbstractModel):
         With ṙ = 0 (M_z = 0) the front lateral force is l_r F_yr / l_f, so β̇_r = 0 gives
         r = l F_yr(β_r) / (l_f m v_x): every equilibrium lies on this curve, and is a root of the
         scalar `rhs(curve)[..., 1]` (ṙ along the curve). F_yr depends on β_r alone (α_r = −β_r).
+        With the v̇_x term (`cond.vx_dot` given) the same steps give
+        r = (l F_yr(β_r) / (l_f m) − v̇_x tan β_r) / v_x: still a curve, still exact.
         """
         v = self.vehicle
         _, Fzr = axle_loads(v, cond.load_shift)
         _, Fyr = axle_forces(self.rear, -beta_r, cond.slip_r, Fzr, cond.vx, math)
         r = v.l * Fyr / (v.lf * v.m * cond.vx)
+        if cond.vx_dot is not None:
+            r = r - math.tan(beta_r) * cond.vx_dot / cond.vx
         return jnp.stack([beta_r + 0.0 * r, r], axis=-1)
 
     # -- the paper's other forms, for comparison --------------------------------------------------

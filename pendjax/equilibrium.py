@@ -4,7 +4,8 @@ Every equilibrium lies on a curve r(β_r) (`RearSlipModel.equilibrium_curve`), s
 reduces to the sign changes of one scalar over the β_r window: all brackets are refined at once
 (vmapped bisection, then a Newton step on the full 2-D system; no Python loop), each bracket gives
 one root, sorted by β_r in a fixed number of slots, and each root gets its Jacobian eigenvalues and
-type. Gradients of the roots with respect to the condition and to every model parameter come from
+type. The curve includes the v̇_x term when the condition gives `vx_dot` (docs/model.md §3).
+Gradients of the roots with respect to the condition and to every model parameter come from
 the implicit function theorem (`implicit_root`), not from unrolling Newton.
 
 `equilibria_one(model, cond, options)` is the per-condition kernel; `equilibria` its batch function.

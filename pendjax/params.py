@@ -68,6 +68,9 @@ class Condition(eqx.Module):
     - `load_shift`: ΔF, fraction of the vehicle weight moved from the front axle onto the rear
       axle (ΔF < 0 under braking; the paper's percentage is 100·ΔF). Must be in (−1, 1) here; the
       model checks it against the vehicle's static axle loads.
+    - `vx_dot`: v̇_x, the rate of change of the forward speed, m/s² (< 0 slowing down), frozen at
+      the instant's value; `None` (the default) drops the v̇_x term of β̇_r, as the paper's
+      equation (4) does (docs/model.md, "The v̇_x term"). A number or array keeps the term.
     """
 
     delta: jax.Array | float = 0.0
@@ -75,10 +78,13 @@ class Condition(eqx.Module):
     slip_f: jax.Array | float = 0.0
     slip_r: jax.Array | float = 0.0
     load_shift: jax.Array | float = 0.0
+    vx_dot: jax.Array | float | None = None
 
     def __check_init__(self):
         for axis in cv.CONDITION_AXES:
             check_axis("Condition", axis, getattr(self, axis.name))
+        if self.vx_dot is not None:
+            check("Condition", "vx_dot", self.vx_dot, lambda a: a == a, "in m/s²")
 
     @property
     def shape(self) -> tuple[int, ...]:

@@ -26,6 +26,7 @@ from .pendulum import run_racing as run_racing
 from .pendulum import run_typical as run_typical
 from .pendulum import typical_braking as typical_braking
 from .pendulum import typical_driver as typical_driver
+from .pendulum import with_vx_dot as with_vx_dot
 from .profile import Track as Track
 from .profile import velocity_profile as velocity_profile
 from .twotrack import Inputs as Inputs
