@@ -95,3 +95,18 @@ def test_vx_dot_zero_is_the_plain_model_and_none_is_the_default():
 def test_a_non_finite_vx_dot_is_refused_by_name():
     with pytest.raises(ValueError, match=r"Condition\.vx_dot must be a finite number"):
         pj.Condition(vx_dot=float("nan"))
+
+
+def test_with_vx_dot_reads_vx_dot_as_a_x_plus_r_v_y_at_the_labelled_instants():
+    """a_x = v̇_x − r v_y (the two-track's body-frame acceleration), so v̇_x = a_x + r v_y."""
+    from types import SimpleNamespace
+
+    from pendjax.manoeuvre import DriverRun, with_vx_dot
+
+    ax, r, vy = np.array([-2.0, -1.0, 0.5, 1.0]), np.array([0.1, 0.2, 0.3, 0.4]), np.full(4, 2.0)
+    cond = pj.Condition(vx=jnp.array([20.0, 21.0]))
+    run = DriverRun("x", np.arange(4.0), SimpleNamespace(ax=ax, r=r, vy=vy), None, np.arange(2.0),
+                    np.zeros(2, np.int8), True, np.zeros((2, 2)), cond, label_every=2)
+    got = with_vx_dot(run)
+    np.testing.assert_allclose(got.vx_dot, [-2.0 + 0.2, 0.5 + 0.6])
+    np.testing.assert_array_equal(got.vx, cond.vx)

@@ -447,6 +447,6 @@ def agility_correlations(run: DriverRun) -> dict[str, float]:
 def with_vx_dot(run: DriverRun) -> Condition:
     """`run`'s label conditions with the v̇_x term switched on: `vx_dot` = a_x + r v_y (m/s²) of
     each labelled instant, frozen there (`Condition.vx_dot`; the labels themselves drop it)."""
-    sig, every = run.sig, run.label_every
+    sig, every = run.signals, run.label_every
     vx_dot = (jnp.asarray(sig.ax) + jnp.asarray(sig.r) * jnp.asarray(sig.vy))[::every]
     return dataclasses.replace(run.label_conditions, vx_dot=vx_dot)
