@@ -6,7 +6,8 @@ again with `Condition.vx_dot` = a_x + r v_y of each instant (`manoeuvre.with_vx_
 as JSON, per driver: how many labelled instants change label and how, and the term's size
 |sin β_r cos β_r v̇_x/v_x| (rad/s) in the slide (|β_r| ≥ 10°) and under braking (v̇_x < −1 m/s²).
 
-Usage: python scripts/vx_dot_counterfactual.py [LABEL_EVERY]   (output samples, 10 = 50 ms)
+Usage: python scripts/vx_dot_counterfactual.py [LABEL_EVERY]   (output samples of 10 ms; 10 by
+default, 5 = notebook 05's full size; about 4 min)
 """
 
 from __future__ import annotations
