@@ -127,13 +127,17 @@ def region(r) -> str:
             parts.insert(0, f"area {span(area, AREA_UNITS)}")
             und = counts[..., 2]
             parts.append(f"undecided {span(und)} grid points per condition ({int(und.sum())} in all)")
+            cyc = counts[..., 3]
+            if cyc.any():
+                parts.append(f"limit cycle {span(cyc)} grid points per condition "
+                             f"({int(cyc.sum())} in all)")
         else:
             parts.append("method 'separatrix': no grid labels")
         return head + "\n  " + "; ".join(parts)
     lines = [f"Region(one condition; {_grid_text(r.grid)})"]
     if labelled:
         n_points = r.grid.size
-        stable, diverged, undecided = (int(v) for v in np.asarray(r.summary.counts))
+        stable, diverged, undecided, cycling = (int(v) for v in np.asarray(r.summary.counts))
         area = float(r.summary.area)
         lines.append(f"  stable: {stable} of {n_points} grid points ({percent(stable, n_points)}), "
                      f"area {number(area, AREA_UNITS, '.4g')} ({percent(area, r.grid.area)} of the "
@@ -157,7 +161,8 @@ def region(r) -> str:
         if has.any():
             lines.append(f"    β_r {span(np.asarray(r.grid.axes()[0])[has], 'rad')}: r_lo "
                          f"{span(lo, 'rad/s')}, r_hi {span(hi, 'rad/s')}")
-        lines.append(f"  undecided: {undecided} grid points; diverged: {diverged}")
+        lines.append(f"  undecided: {undecided} grid points; diverged: {diverged}"
+                     + (f"; limit cycle: {cycling}" if cycling else ""))
     if r.separatrix is not None:
         slot, complete = np.asarray(r.separatrix.slot), np.asarray(r.separatrix.complete)
         traced = slot != NO_SLOT

@@ -126,6 +126,9 @@ class Outcome(enum.IntEnum):
     """Neither converged nor diverged within the horizon (counted, never merged)."""
     NOT_COMPUTED = -3
     """No result yet (the fill value of stored label grids)."""
+    LIMIT_CYCLE = -6
+    """Neither converged nor diverged, and found on a closed orbit: the return map of a Poincaré
+    section, the period and the amplitude agree over successive turns (`pendjax.region.cycles`)."""
 
 
 class UndecidedReason(enum.IntEnum):
@@ -139,8 +142,9 @@ class UndecidedReason(enum.IntEnum):
     or creeps (less than a window width per horizon): a slow manifold, e.g. a weakly damped focus
     or a saddle-node's ghost."""
     CYCLE = 3
-    """It is still moving, away from every saddle and not towards a stable equilibrium: a limit
-    cycle or a long excursion."""
+    """It is still moving, away from every saddle and not towards a stable equilibrium, and was
+    not found on a closed orbit (a state that is gets `Outcome.LIMIT_CYCLE`): a long excursion, or
+    a cycle that did not close to the tolerances within the extended horizon."""
 
 
 class Label(enum.IntEnum):
@@ -157,6 +161,11 @@ class Label(enum.IntEnum):
     (`classify_states`) the field overflowed at the condition."""
     INVALID = -5
     """No answer for this input: NaN, or (lookup with `out_of_range="nan"`) outside the atlas."""
+    LIMIT_CYCLE = int(Outcome.LIMIT_CYCLE)
+    """Outside the stable region, while a stable equilibrium exists, on bounded motion that does
+    not converge: its trajectory stays in the escape box, never enters a certified set and was
+    found on a closed orbit (a stable limit cycle; `pendjax.region.cycles`). A lookup answers it
+    where every bracketing node holds a cycle at the query (`pendjax.atlas.interp`)."""
 
 
 def outcome_labels(outcome, exists, xp=np):
@@ -166,13 +175,15 @@ def outcome_labels(outcome, exists, xp=np):
     (broadcasting against it): whether a stable equilibrium exists at the state's condition.
     NOT_COMPUTED → INVALID (no result); else, where no stable equilibrium exists,
     NO_STABLE_REGION (whatever the trajectory did: no state lies in a stable region there); else
-    a slot → STABLE, UNDECIDED → UNDECIDED, DIVERGED → UNSTABLE_REGION_EXISTS. `xp`: the array
-    namespace (numpy, or `jax.numpy` inside a traced program).
+    a slot → STABLE, UNDECIDED → UNDECIDED, LIMIT_CYCLE → LIMIT_CYCLE, DIVERGED →
+    UNSTABLE_REGION_EXISTS. `xp`: the array namespace (numpy, or `jax.numpy` inside a traced
+    program).
     """
     outcome = xp.asarray(outcome)
     out = xp.where(outcome >= 0, int(Label.STABLE),
                    xp.where(outcome == int(Outcome.UNDECIDED), int(Label.UNDECIDED),
-                            int(Label.UNSTABLE_REGION_EXISTS)))
+                            xp.where(outcome == int(Outcome.LIMIT_CYCLE), int(Label.LIMIT_CYCLE),
+                                     int(Label.UNSTABLE_REGION_EXISTS))))
     out = xp.where(xp.asarray(exists, bool), out, int(Label.NO_STABLE_REGION))
     return xp.where(outcome == int(Outcome.NOT_COMPUTED), int(Label.INVALID), out).astype(xp.int8)
 
@@ -204,14 +215,17 @@ class ContinuationEvent(enum.IntEnum):
 
 
 LABEL_COLOURS = {Label.STABLE: "#2ca02c", Label.UNSTABLE_REGION_EXISTS: "#d62728",
-                 Label.NO_STABLE_REGION: "#1f77b4", Label.UNDECIDED: "#808080"}
+                 Label.NO_STABLE_REGION: "#1f77b4", Label.UNDECIDED: "#808080",
+                 Label.LIMIT_CYCLE: "#9467bd"}
 """The colour of each stability label in every figure and page (the text copy of the paper loses
-its colours; ours are matplotlib's tab:green, tab:red, tab:blue and grey)."""
+its colours; ours are matplotlib's tab:green, tab:red, tab:blue, grey and tab:purple)."""
 
 LABEL_LEGENDS = {Label.STABLE: "stable ○", Label.UNSTABLE_REGION_EXISTS:
                  "unstable, a stable region exists ★", Label.NO_STABLE_REGION:
-                 "unstable, no stable region △", Label.UNDECIDED: "undecided"}
-"""Legend entry of each stability label, with the paper's marker (○ ★ △)."""
+                 "unstable, no stable region △", Label.UNDECIDED: "undecided",
+                 Label.LIMIT_CYCLE: "limit cycle ◇"}
+"""Legend entry of each stability label, with the paper's marker (○ ★ △; ◇ ours, for a limit
+cycle, which the paper does not label)."""
 
 
 def flag_attributes(codes: type[enum.IntEnum], dtype="i1") -> dict:

@@ -7,8 +7,9 @@ from the first program to the last. The labeller integrates the grid with the wo
 (`queue`), by the coarse-to-fine descent (`refine`, method "refine" and "both") or every point
 (method "grid"), in the working precision, then re-checks at the certifying precision what the
 working precision or a fill could have got wrong (`recheck`, `RegionOptions.passes`); every pass
-integrates a point up to its extended horizon (`LabelOptions.extend`). The options are cast to the
-table dtype once, where a call enters (`stable_region`, `classify_states`), and each program takes
+integrates a point up to its extended horizon (`LabelOptions.extend`). The points still UNDECIDED
+are then watched for a closed orbit (`cycles`: LIMIT_CYCLE where one is found). The options are
+cast to the table dtype once, where a call enters (`stable_region`, `classify_states`), and each program takes
 only its part of them (`RegionOptions.preparation`, `passes`). Its passes loop on the
 host; each needs one sync, for the number of points it integrates. `classify_states` labels
 individual states, each under its own condition, with the same certificates and queue (at the
@@ -33,6 +34,7 @@ from ..grid import StateGrid, Window
 from ..options import RegionOptions
 from ..params import Condition
 from ..tracestore import stored
+from .cycles import cycle_outcomes, label_cycles
 from .points import How, LabelGrid, integrate
 from .prepare import Certified, Prepared, certify_one, prepare_one
 from .queue import points_geometry, run_jobs, table_dtype
@@ -132,7 +134,9 @@ def label_grid(model, padded: Condition, prepared: Prepared, n: int, options: Re
                            how=how)
 
         grid = redescend(LabelGrid.empty(n, shape))
-    return verify(grid, certify_points, redescend, guard=label.guard)
+    grid = verify(grid, certify_points, redescend, guard=label.guard)
+    return label_cycles(model, padded, cert, grid, geometry, certifying, scale=label.extend,
+                        chunk=label.point_jobs)
 
 
 def region_options(options: RegionOptions | None = None, grid=None, method: str | None = None,
@@ -202,7 +206,9 @@ def classify_states(model, x: State, cond: Condition, *, window=None,
     `x.shape[:-1]`): STABLE (x lies in the stable region: its trajectory converges to a stable
     equilibrium, and x is inside `window`); UNSTABLE_REGION_EXISTS (it does not, while a stable
     equilibrium exists at its condition); NO_STABLE_REGION (no stable equilibrium exists in the
-    escape box); UNDECIDED (neither converged nor diverged within the extended horizon,
+    escape box); LIMIT_CYCLE (neither converged nor diverged, and found on a closed orbit,
+    `pendjax.region.cycles`; only where a stable equilibrium exists, else NO_STABLE_REGION);
+    UNDECIDED (neither converged nor diverged within the extended horizon,
     `LabelOptions.extend`, or the field is not finite at x or along the equilibrium curve:
     its arithmetic overflowed); INVALID (x is NaN: no label). The states are integrated at the
     certifying precision of `options.precision` (float64 under "mixed" and "float64").
@@ -223,8 +229,10 @@ def classify_states(model, x: State, cond: Condition, *, window=None,
     certified = _certify.program(model, padded, prepare_t)
     eq = first(certified.equilibria, n)
     cert, conds = first(certified.certificates, n), first(padded, n)
-    raw, _, _ = run_jobs(model, conds, cert, options.passes()[1], states=xs, window=window,
+    certifying = options.passes()[1]
+    raw, _, _ = run_jobs(model, conds, cert, certifying, states=xs, window=window,
                          max_jobs=options.label.max_jobs, scale=options.label.extend)
+    raw = cycle_outcomes(model, conds, cert, raw, xs, window, certifying, options.label.extend)
     inside = window.contains(xs[:, 0], xs[:, 1])
     has_stable = jnp.any(eq.valid & (eq.kind == int(EquilibriumKind.STABLE)), axis=-1)
     raw = jnp.where((raw >= 0) & ~inside, int(Outcome.DIVERGED), raw)  # converged outside

@@ -27,8 +27,9 @@ from .prepare import Prepared
 from .separatrix import (Separatrix, boundary_cells, column_crossings, dilate_cells,
                          separatrices_one, unexplained_cells)
 
-COUNT_ORDER = ("stable", "diverged", "undecided")
-"""Order of `RegionSummary.counts`' last axis: points labelled ≥ 0, DIVERGED, UNDECIDED."""
+COUNT_ORDER = ("stable", "diverged", "undecided", "limit_cycle")
+"""Order of `RegionSummary.counts`' last axis: points labelled ≥ 0, DIVERGED, UNDECIDED,
+LIMIT_CYCLE."""
 REASON_ORDER = tuple(r.name.lower() for r in UndecidedReason)
 """Order of `LabelStats.reasons`' last axis: the `UndecidedReason`s (saddle, slow, cycle)."""
 
@@ -48,7 +49,7 @@ class RegionSummary(eqx.Module):
     - `area`: (...,) stable area inside the window, rad·rad/s: each column's stable length (with
       the boundary crossings above: sub-cell accurate where the separatrix is available, otherwise
       equivalent to counting cells) integrated over β_r by the trapezoidal rule.
-    - `counts`: (..., 3) int32 numbers of grid points [stable, DIVERGED, UNDECIDED]
+    - `counts`: (..., 4) int32 numbers of grid points [stable, DIVERGED, UNDECIDED, LIMIT_CYCLE]
       (`COUNT_ORDER`).
     - `unexplained`: (...,) int32 (method "both"; else None): cells whose corner labels differ
       although no traced curve crosses them nor any of their eight neighbours: disagreements
@@ -86,7 +87,7 @@ class Region(eqx.Module):
     """The stable region of each condition on a `StateGrid` (leading axes: the condition's shape).
 
     - `labels`: (..., nβ, nr) int8: the slot k ≥ 0 (in `equilibria`) of the stable equilibrium the
-      state converges to, or an `Outcome` (DIVERGED, UNDECIDED). Index [i, j] is (β_r[i], r[j]).
+      state converges to, or an `Outcome` (DIVERGED, UNDECIDED, LIMIT_CYCLE). Index [i, j] is (β_r[i], r[j]).
     - `equilibria`: the `Equilibria` (searched over the escape box, so slots may lie outside the
       window).
     - `primary`: (...,) int32 slot of the primary stable equilibrium (the one continued from the
@@ -218,15 +219,17 @@ def column_intervals(stable, cross, grid: StateGrid, max_intervals: int):
 
 
 def label_counts(labels):
-    """(..., 3) int32 [stable (≥ 0), DIVERGED, UNDECIDED] of label grids (..., nβ, nr)."""
+    """(..., 4) int32 [stable (≥ 0), DIVERGED, UNDECIDED, LIMIT_CYCLE] of label grids
+    (..., nβ, nr)."""
     return jnp.sum(_column_counts(labels), axis=-2)
 
 
 def _column_counts(labels):
-    """(..., nβ, 3) int32 `label_counts` of each column of label grids (..., nβ, nr)."""
+    """(..., nβ, 4) int32 `label_counts` of each column of label grids (..., nβ, nr)."""
     count = lambda m: jnp.sum(m, axis=-1, dtype=jnp.int32)
     return jnp.stack([count(labels >= 0), count(labels == int(Outcome.DIVERGED)),
-                      count(labels == int(Outcome.UNDECIDED))], axis=-1)
+                      count(labels == int(Outcome.UNDECIDED)),
+                      count(labels == int(Outcome.LIMIT_CYCLE))], axis=-1)
 
 
 _COLUMNS = 64

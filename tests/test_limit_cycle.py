@@ -1,0 +1,103 @@
+"""LIMIT_CYCLE: a state on bounded motion that does not converge is labelled as a cycle only where a
+closed orbit is found (return map, period, amplitude), on a field whose cycles are known exactly:
+a stable focus inside an unstable cycle of radius a inside a stable cycle of radius b (the
+Bautin-type normal form ρ' = −k ρ (ρ² − a²)(ρ² − b²), θ' = ω, in window-scaled coordinates)."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import pendjax as pj
+from pendjax.conventions import Label, Outcome, outcome_labels
+from pendjax.dynamics import AbstractModel
+from pendjax.fastmath import EXACT
+from pendjax.region import cycles
+from pendjax.region.engine import certify
+
+GRID = pj.StateGrid(beta_r=(-0.5, 0.5, 33), r=(-1.5, 1.5, 33))
+OPTIONS = pj.RegionOptions(grid=GRID, extend=2)
+A, B, OMEGA = 0.15, 0.3, 2 * np.pi / 1.5
+
+
+class Rings(AbstractModel):
+    """u = β_r, w = r/3: ρ' = −k ρ (ρ² − a²)(ρ² − b²), θ' = ω (a stable focus at 0, an unstable
+    cycle ρ = a, a stable cycle ρ = b of period 2π/ω; `damped`: ρ' = −ε ρ instead, a weakly
+    damped focus and no cycle)."""
+
+    k: float = 50.0
+    damped: bool = eqx.field(static=True, default=False)
+    eps: float = 0.005
+
+    def rhs(self, x, cond, math=EXACT):
+        u, w = x[..., 0], x[..., 1] / 3.0
+        q = u * u + w * w
+        g = -self.eps if self.damped else -self.k * (q - A ** 2) * (q - B ** 2)
+        return jnp.stack([g * u - OMEGA * w, 3.0 * (g * w + OMEGA * u)], axis=-1)
+
+    def equilibrium_curve(self, beta_r, cond, math=EXACT):
+        return jnp.stack([beta_r, 3.0 * beta_r], axis=-1)
+
+    def check_condition(self, cond):
+        pass
+
+
+def _rho():
+    b, r = (np.asarray(a) for a in GRID.axes())
+    return np.hypot(*np.meshgrid(b, r / 3.0, indexing="ij"))
+
+
+def _detect(model, x0, scale=2):
+    cert = certify(model, pj.Condition(), OPTIONS).certificates
+    return cycles.detect_one(model, pj.Condition(), cert, jnp.asarray(x0, jnp.float64),
+                             box=GRID.escape_box(), widths=GRID.widths, scale=scale, math=EXACT)
+
+
+def test_states_outside_the_unstable_cycle_are_limit_cycle_inside_stable():
+    region = pj.stable_region(Rings(), pj.Condition(), options=OPTIONS)
+    labels, rho = np.asarray(region.labels), _rho()
+    outside, inside = rho > A + 0.05, rho < A - 0.05
+    assert (labels[outside] == int(Outcome.LIMIT_CYCLE)).all()
+    assert (labels[inside] >= 0).all()                       # in the focus' certified basin
+    counts = dict(zip(pj.region.COUNT_ORDER, np.asarray(region.summary.counts).tolist()))
+    assert counts["limit_cycle"] == (labels == int(Outcome.LIMIT_CYCLE)).sum() >= outside.sum()
+    assert counts["diverged"] == 0
+    assert "limit cycle" in repr(region)
+
+
+def test_the_detected_cycle_has_the_known_period_amplitude_and_centre():
+    for x0 in ([0.45, 0.3], [-0.2, -1.2], [0.05, 0.9]):
+        cycle = _detect(Rings(), x0)
+        assert bool(cycle.found)
+        np.testing.assert_allclose(float(cycle.period), 2 * np.pi / OMEGA, rtol=1e-4)
+        # half the extent, read at the steps: within (ω dt)²/8 ≈ 0.5 % of (b, 3b)
+        np.testing.assert_allclose(np.asarray(cycle.amplitude), [B, 3 * B], rtol=6e-3)
+        np.testing.assert_allclose(np.asarray(cycle.centre), [0.0, 0.0], atol=1e-3)
+
+
+def test_a_weakly_damped_focus_is_no_cycle():
+    # ρ shrinks by e^{-2π ε/ω} ≈ 0.8 % a turn: the return map does not close
+    cycle = _detect(Rings(damped=True), [0.3, 0.3], scale=1)
+    assert not bool(cycle.found) and np.isnan(float(cycle.period))
+
+
+def test_a_state_at_rest_is_no_cycle():
+    cycle = _detect(Rings(), [0.0, 0.0], scale=1)                 # the focus itself: no motion
+    assert not bool(cycle.found)
+
+
+def test_classify_states_labels_cycles_and_keeps_no_stable_region():
+    x = jnp.array([[0.05, 0.1], [0.45, 0.3], [0.0, -1.4]])
+    labels = pj.classify_states(Rings(), x, pj.Condition(), options=OPTIONS)
+    assert pj.conventions.label_names(labels).tolist() == ["STABLE", "LIMIT_CYCLE", "LIMIT_CYCLE"]
+    # the one rule: a cycle where no stable equilibrium exists is NO_STABLE_REGION
+    rule = outcome_labels(np.array([Outcome.LIMIT_CYCLE] * 2), np.array([True, False]))
+    assert rule.tolist() == [Label.LIMIT_CYCLE, Label.NO_STABLE_REGION]
+
+
+@pytest.mark.parametrize("codes", [Label, Outcome])
+def test_limit_cycle_is_a_code_of_its_own(codes):
+    values = [int(m) for m in codes]
+    assert len(set(values)) == len(values) and int(codes.LIMIT_CYCLE) < 0
+    assert int(Label.LIMIT_CYCLE) not in (int(Outcome.DIVERGED), int(Outcome.NOT_COMPUTED),
+                                          pj.conventions.NO_SLOT, int(Label.INVALID))
