@@ -112,6 +112,8 @@ def write_atlas(path, spec_text: str, columns) -> pathlib.Path:
                 "n_intervals": held.astype(np.int16), **arrays,
                 "multi_interval": (held > 1).astype(np.int8),
                 "n_undecided_column": store.undecided_per_column(labels),
+                **store.limit_cycle_columns(labels, r),
+                "n_limit_cycle": (labels == Outcome.LIMIT_CYCLE).sum((1, 2)),
                 "area": np.zeros(n), "primary": np.where(exists, 0, NO_SLOT).astype(np.int8),
                 "n_stable": counts[0], "n_diverged": counts[1], "n_undecided": counts[2],
                 "eq_beta_r": np.zeros((n, 2)), "eq_r": np.zeros((n, 2)), "eq_kind": kind,

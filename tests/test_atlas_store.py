@@ -68,11 +68,12 @@ def fake(task, spec, rng):
         "interval_lo": lo, "interval_hi": hi,
         "n_intervals": count.astype(np.int16),
         "n_undecided_column": undecided,
+        **store.limit_cycle_columns(labels, spec.grid.axes()[1]),
         "multi_interval": (count > 1).astype(np.int8),
         "area": rng.uniform(0, 3, n), "exists": stable.any(-1).astype(np.int8),
         "primary": np.where(stable.any(-1), np.argmax(stable, -1), NO_SLOT).astype(np.int8),
         "n_stable": (labels >= 0).sum((1, 2)), "n_diverged": (labels == -1).sum((1, 2)),
-        "n_undecided": undecided.sum(-1),
+        "n_undecided": undecided.sum(-1), "n_limit_cycle": (labels == -6).sum((1, 2)),
         "eq_beta_r": rng.normal(size=(n, SLOTS)), "eq_r": rng.normal(size=(n, SLOTS)),
         "eq_kind": kind,
         "eq_eig_re": rng.normal(size=(n, SLOTS, 2)), "eq_eig_im": rng.normal(size=(n, SLOTS, 2)),
@@ -147,7 +148,7 @@ def test_xarray_opens_each_sweep_with_named_dimensions_and_units(fake_atlas):
     np.testing.assert_array_equal(ds.eq_kind.attrs["flag_values"], [0, 1, 2, NO_SLOT])
     root = xr.open_dataset(path, engine="h5netcdf")
     assert root.attrs["format"] == store.FORMAT and root.attrs["complete"] == 1
-    assert root.attrs["format_version"] == store.FORMAT_VERSION == 4
+    assert root.attrs["format_version"] == store.FORMAT_VERSION == 5
 
 
 def test_xarray_datatree_shows_documented_decoded_variables_and_the_model(fake_atlas):
@@ -166,9 +167,9 @@ def test_xarray_datatree_shows_documented_decoded_variables_and_the_model(fake_a
                 assert ("flag_values" in ds[var].attrs) == (schema.flags is not None), var
         assert ds.r_hi.dtype == np.float64 and ds.labels.dtype == np.int8  # codes stay codes
         assert ds.interval_lo.dims[-2:] == ("beta_r", "interval") and ds.interval.size == INTERVALS
-        assert ds.labels.attrs["flag_meanings"] == ("diverged undecided not_computed slot_0 slot_1 "
-                                                    "slot_2")
-        np.testing.assert_array_equal(ds.labels.attrs["flag_values"], [-1, -2, -3, 0, 1, 2])
+        assert ds.labels.attrs["flag_meanings"] == ("diverged undecided not_computed limit_cycle "
+                                                    "slot_0 slot_1 slot_2")
+        np.testing.assert_array_equal(ds.labels.attrs["flag_values"], [-1, -2, -3, -6, 0, 1, 2])
         assert ds.primary.attrs["flag_meanings"].split()[0] == "none"
         assert ds.exists.attrs["flag_meanings"] == "no yes"
     # the resolved model, every number with its unit, rebuilds the spec's model
@@ -238,7 +239,7 @@ def test_second_writer_is_locked_out(tmp_path):
     with pytest.raises(store.AtlasError, match="was started from a different spec"):
         store.AtlasWriter.resume(part, spec_sha256="0" * 64)
     as_older(part, 2)  # a build interrupted before an upgrade of pendjax
-    with pytest.raises(store.AtlasError, match="format version 2; this one writes 4: rebuild"):
+    with pytest.raises(store.AtlasError, match="format version 2; this one writes 5: rebuild"):
         store.AtlasWriter.resume(part, spec_sha256=spec.sha256)
 
 
@@ -324,8 +325,8 @@ def test_cli_info_describes_axes_completeness_and_area_table(fake_atlas, capsys)
 
 
 def as_older(path, version: int) -> None:
-    """Mark an atlas as written in an older format `version` and drop what version 4 added:
-    the attribute checksums and the δ_c reasons."""
+    """Mark an atlas as written in an older format `version` and drop what versions 4 and 5
+    added: the attribute checksums, the δ_c reasons, the limit-cycle counts and runs."""
     with h5py.File(path, "r+") as f:
         f.attrs["format_version"] = version
         objects = [f]
@@ -333,7 +334,7 @@ def as_older(path, version: int) -> None:
         for obj in objects:
             obj.attrs.pop(integrity.ATTRIBUTES_SHA256, None)
         for name in str(f.attrs["sweeps"]).split():
-            for var in [k for k, v in store.VARIABLES.items() if v.since == 4 and k in f[name]]:
+            for var in [k for k, v in store.VARIABLES.items() if v.since >= 4 and k in f[name]]:
                 del f[name][var]
 
 
@@ -368,7 +369,7 @@ def test_format_v1_file_reads_and_prints_as_v2(tmp_path, fake_atlas, capsys):
             assert np.any(raw[name]["eq_kind"][...] == -1)
             assert np.any(raw[name]["primary"][...] == -1)
     with store.open_atlas(fake_atlas[0]) as new, store.open_atlas(v1) as old:
-        assert (new.format_version, old.format_version) == (4, 1)
+        assert (new.format_version, old.format_version) == (5, 1)
         for name in new.sweeps:
             for var in set(new[name].variables) - {k for k, v in store.VARIABLES.items() if v.since > 1}:
                 np.testing.assert_array_equal(old[name].read(var), new[name].read(var), err_msg=var)
@@ -388,11 +389,15 @@ def test_format_v1_file_reads_and_prints_as_v2(tmp_path, fake_atlas, capsys):
     with store.open_atlas(v1) as old:
         s = old["delta"]
         assert s.intervals == 1
-        assert s.variables == tuple(k for k, v in store.VARIABLES.items() if v.since < 4)
+        assert s.variables == tuple(k for k, v in store.VARIABLES.items()
+                                    if v.since < 4 or (v.since == 5 and v.dims != "cond+grid"))
         np.testing.assert_array_equal(s.read("interval_lo")[..., 0], s.read("r_lo"))
         np.testing.assert_array_equal(s.read("n_intervals"), np.isfinite(s.read("r_lo")))
         np.testing.assert_array_equal(s.read("n_undecided_column"),
                                       (s.read("labels") == -2).sum(-1))
+        # the version 5 variables too: no cycle was detected in an older file
+        assert not s.read("n_limit_cycle").any() and not s.read("n_limit_cycle_column").any()
+        assert np.isnan(s.read("limit_cycle_lo")).all()
 
 
 def test_format_v1_file_classifies_identically(tmp_path):
@@ -409,12 +414,12 @@ def test_format_v1_file_classifies_identically(tmp_path):
 
 
 def test_newer_format_version_is_refused(tmp_path, fake_atlas):
-    newer = tmp_path / "v5.h5"
+    newer = tmp_path / "v6.h5"
     newer.write_bytes(fake_atlas[0].read_bytes())
     with h5py.File(newer, "r+") as f:
-        f.attrs["format_version"] = 5
-    with pytest.raises(store.AtlasError, match=r"format version 5 is not supported by this pendjax "
-                       r"\(reads versions 1 to 4\)"):
+        f.attrs["format_version"] = 6
+    with pytest.raises(store.AtlasError, match=r"format version 6 is not supported by this pendjax "
+                       r"\(reads versions 1 to 5\)"):
         store.open_atlas(newer)
 
 

@@ -169,11 +169,13 @@ def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
         "interval_lo": intervals[..., 0], "interval_hi": intervals[..., 1],
         "n_intervals": np.asarray(summary.n_intervals, np.int16),
         "n_undecided_column": store.undecided_per_column(reg.labels),
+        **store.limit_cycle_columns(reg.labels, np.asarray(reg.grid.axes()[1])),
         "multi_interval": np.asarray(summary.multi_interval, np.int8),
         "area": np.asarray(summary.area),
         "exists": np.any(stable, axis=-1).astype(np.int8),
         "primary": np.asarray(reg.primary, np.int8),
         "n_stable": counts[..., 0], "n_diverged": counts[..., 1], "n_undecided": counts[..., 2],
+        "n_limit_cycle": counts[..., 3],
         "eq_beta_r": points[..., 0], "eq_r": points[..., 1], "eq_kind": kind,
         "eq_eig_re": eig.real, "eq_eig_im": eig.imag,
         # for the build's report (not stored)

@@ -25,10 +25,10 @@ from .check import check_layout
 from .lock import OutputLock
 from .reader import AtlasFile, SweepData, open_atlas, progress
 from .schema import (FORMAT, FORMAT_VERSION, INDEX_AXES, JOBS, VARIABLES, Axis, GroupLayout, Var,
-                     job_variables, undecided_per_column)
+                     job_variables, limit_cycle_columns, undecided_per_column)
 from .writer import AtlasWriter
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "INDEX_AXES", "JOBS", "LOCK_SUFFIX", "PART_SUFFIX",
            "VARIABLES", "AtlasError", "AtlasFile", "AtlasWriter", "Axis", "GroupLayout",
            "OutputLock", "SweepData", "Var", "check_layout", "final_path", "job_variables",
-           "open_atlas", "progress", "temporary_path", "undecided_per_column"]
+           "open_atlas", "progress", "temporary_path", "undecided_per_column", "limit_cycle_columns"]

@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 
 from ... import conventions as cv
-from ...conventions import NO_SLOT
+from ...conventions import NO_SLOT, Outcome
 from ..errors import AtlasError
 from . import integrity
 from .schema import INDEX_AXES, SLOT_CODED, V1_NO_SLOT, VARIABLES
@@ -166,5 +166,7 @@ def check_codes(name: str, data: np.ndarray, slots: int, version: int) -> None:
     if var is not None and var.flags is not None:
         allowed = var.flag_attributes(slots)["flag_values"].tolist()
         allowed += [V1_NO_SLOT] if version == 1 and name in SLOT_CODED else []
+        if version < 5:  # LIMIT_CYCLE is a code of version 5
+            allowed = [a for a in allowed if a != int(Outcome.LIMIT_CYCLE)]
         _require(np.isin(data, allowed).all(), f"holds codes outside {allowed}")
 

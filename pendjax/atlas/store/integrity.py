@@ -208,13 +208,13 @@ def check_invariants(v: dict[str, np.ndarray], grid: tuple[int, int], complete: 
 
 def _region(v, done, nb: int, nr: int) -> None:
     points = nb * nr
-    counts = ("n_stable", "n_diverged", "n_undecided")
+    counts = tuple(k for k in ("n_stable", "n_diverged", "n_undecided", "n_limit_cycle") if k in v)
     for name in counts:
         c = v[name][done]
         require(np.all((c >= 0) & (c <= points)), f"counts outside [0, {points}] (the grid points "
                 f"of a condition): {_examples(c[(c < 0) | (c > points)])}", name)
     total = sum(v[name][done].astype(np.int64) for name in counts)
-    require(np.all(total <= points), f"n_stable + n_diverged + n_undecided exceed the {points} "
+    require(np.all(total <= points), f"{' + '.join(counts)} exceed the {points} "
             "grid points of a condition", "n_stable")
     col = done[..., None] & np.ones(nb, bool)
     if "n_undecided_column" in v:

@@ -11,13 +11,13 @@ import pathlib
 import h5py
 import numpy as np
 
-from ...conventions import NO_SLOT
+from ...conventions import NO_SLOT, Outcome
 from ..errors import AtlasError
 from . import integrity
 from .files import PART_SUFFIX, Closing, h5read
 from .check import RAW_ERRORS, check_codes, check_layout
 from .schema import (DERIVED, FORMAT, FORMAT_VERSION, JOBS, ROOT_TEXT, SLOT_CODED, V1_NO_SLOT, VARIABLES,
-                     as_text, undecided_per_column)
+                     as_text, limit_cycle_columns, undecided_per_column)
 
 
 def count_done(f: h5py.File) -> tuple[int, int]:
@@ -163,11 +163,16 @@ class SweepData:
         return data
 
     def _derived(self, name: str) -> np.ndarray:
-        """A version 3 variable of an older file: its column envelope [r_lo, r_hi] as the one
+        """A version 3 or 5 variable of an older file: the cycle counts and runs from `labels` (none:
+        it was built without cycle detection); its column envelope [r_lo, r_hi] as the one
         interval of each column with a stable point (a gap of a `multi_interval` column is not
         known there), and the UNDECIDED points per column counted from `labels`."""
         if name == "n_undecided_column":
             return undecided_per_column(self.read("labels"))
+        if name in ("n_limit_cycle_column", "limit_cycle_lo", "limit_cycle_hi"):
+            return limit_cycle_columns(self.read("labels"), self.axis("r"))[name]
+        if name == "n_limit_cycle":
+            return np.sum(self.read("labels") == Outcome.LIMIT_CYCLE, axis=(-2, -1), dtype=np.int32)
         if name == "n_intervals":
             return np.isfinite(self._read("r_lo", ())).astype(np.int16)
         return self._read({"interval_lo": "r_lo", "interval_hi": "r_hi"}[name], ())[..., None]

@@ -18,7 +18,7 @@ from ...conventions import NO_SLOT, EquilibriumKind, Outcome
 from .. import provenance
 
 FORMAT = "pendjax-atlas"
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 """Root attributes `format` and `format_version`: readers refuse other names and newer versions.
 Version 2 marks an empty slot (`eq_kind`) and no primary equilibrium (`primary`) with `NO_SLOT`
 (−4); version 1 marked both with −1 (`V1_NO_SLOT`). Version 3 adds the stable intervals of each
@@ -26,7 +26,10 @@ column (`interval_lo`, `interval_hi`, `n_intervals`), its UNDECIDED count (`n_un
 Fletcher-32 checksums on every dataset and the CF and provenance attributes; `SweepData.read`
 derives the new variables of an older file (`SweepData._derived`). Version 4 adds a checksum of
 the attributes of every object (`integrity.ATTRIBUTES_SHA256`) and why each δ_c is NaN
-(`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason)."""
+(`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason). Version 5
+adds the LIMIT_CYCLE code of `labels` and its counts (`n_limit_cycle`, `n_limit_cycle_column`)
+and per-column r-run (`limit_cycle_lo`, `limit_cycle_hi`); an older file derives them from its
+labels, which hold no LIMIT_CYCLE (it was built without cycle detection)."""
 
 LIBVER = ("v110", "v110")
 """HDF5 object formats of the files written (HDF5 ≥ 1.10 reads them): their object headers and
@@ -43,8 +46,10 @@ V1_NO_SLOT = -1
 """Format version 1's code of an empty slot in `eq_kind` and of no primary equilibrium in
 `primary`; `SweepData.read` translates it to `NO_SLOT`, so a version 1 file reads as version 2."""
 
-DERIVED = ("interval_lo", "interval_hi", "n_intervals", "n_undecided_column")
-"""The version 3 variables `SweepData.read` derives for an older file (`SweepData._derived`)."""
+DERIVED = ("interval_lo", "interval_hi", "n_intervals", "n_undecided_column", "n_limit_cycle",
+           "n_limit_cycle_column", "limit_cycle_lo", "limit_cycle_hi")
+"""The version 3 and 5 variables `SweepData.read` derives for an older file
+(`SweepData._derived`)."""
 
 SLOT_CODED = ("eq_kind", "primary")
 """The variables whose "no slot" code changed from `V1_NO_SLOT` (version 1) to `NO_SLOT`."""
@@ -125,7 +130,8 @@ _REASONS = ("0 saddle_node (delta_c found), 1 no_fold (none up to delta_max or t
 VARIABLES: Mapping[str, Var] = {
     "labels": Var("cond+grid", "i1", Outcome.NOT_COMPUTED, "1",
                   "attractor slot of each grid point (index into eq_*), "
-                  + _codes(Outcome.DIVERGED, Outcome.UNDECIDED), flags=Outcome, slots=True),
+                  + _codes(Outcome.DIVERGED, Outcome.UNDECIDED, Outcome.LIMIT_CYCLE), flags=Outcome,
+                  slots=True),
     "r_lo": Var("cond+beta_r", "f", np.nan, cv.R.units,
                 "lower bound of the stable region in each beta_r column (NaN: no stable point)"),
     "r_hi": Var("cond+beta_r", "f", np.nan, cv.R.units,
@@ -142,6 +148,15 @@ VARIABLES: Mapping[str, Var] = {
     "n_undecided_column": Var("cond+beta_r", "i2", -1, "1",
                               "grid points of each beta_r column left UNDECIDED at the horizon",
                               since=3),
+    "n_limit_cycle_column": Var("cond+beta_r", "i2", -1, "1",
+                                "grid points of each beta_r column found on a limit cycle",
+                                since=5),
+    "limit_cycle_lo": Var("cond+beta_r", "f", np.nan, cv.R.units,
+                          "lowest r of a column's limit-cycle points where they form one run of "
+                          "grid points (NaN: none, or several runs)", since=5),
+    "limit_cycle_hi": Var("cond+beta_r", "f", np.nan, cv.R.units,
+                          "highest r of a column's limit-cycle points where they form one run "
+                          "(NaN: none, or several runs)", since=5),
     "multi_interval": Var("cond+beta_r", "i1", 0, "1",
                           "1 where a column's stable points form more than one interval", flags=_MASK),
     "area": Var("cond", "f", np.nan, "rad^2/s", "area of the stable region inside the window"),
@@ -153,6 +168,7 @@ VARIABLES: Mapping[str, Var] = {
     "n_stable": Var("cond", "i4", -1, "1", "grid points in the stable region"),
     "n_diverged": Var("cond", "i4", -1, "1", "grid points whose trajectory diverged"),
     "n_undecided": Var("cond", "i4", -1, "1", "grid points left UNDECIDED at the horizon"),
+    "n_limit_cycle": Var("cond", "i4", -1, "1", "grid points found on a limit cycle", since=5),
     "eq_beta_r": Var("cond+slot", "f", np.nan, cv.BETA_R.units,
                      "equilibrium beta_r, searched over the escape box (NaN: empty slot)"),
     "eq_r": Var("cond+slot", "f", np.nan, cv.R.units, "equilibrium yaw rate (NaN: empty slot)"),
@@ -191,6 +207,21 @@ def job_variables(job: str) -> tuple[str, ...]:
 def undecided_per_column(labels) -> np.ndarray:
     """`n_undecided_column` of grid labels (..., nβ, nr): UNDECIDED points per β_r column (int16)."""
     return np.sum(np.asarray(labels) == Outcome.UNDECIDED, axis=-1, dtype=np.int16)
+
+
+def limit_cycle_columns(labels, r) -> dict[str, np.ndarray]:
+    """The version 5 column variables of grid labels (..., nβ, nr) on the r axis `r`:
+    `n_limit_cycle_column` and the r-run `limit_cycle_lo`/`limit_cycle_hi` (NaN where a column
+    holds no LIMIT_CYCLE point or more than one run of them)."""
+    cyc = np.asarray(labels) == Outcome.LIMIT_CYCLE
+    n = np.sum(cyc, axis=-1, dtype=np.int16)
+    any_ = n > 0
+    first = np.argmax(cyc, axis=-1)
+    last = cyc.shape[-1] - 1 - np.argmax(cyc[..., ::-1], axis=-1)
+    one_run = any_ & (last - first + 1 == n)
+    r = np.asarray(r, np.float64)
+    return {"n_limit_cycle_column": n, "limit_cycle_lo": np.where(one_run, r[first], np.nan),
+            "limit_cycle_hi": np.where(one_run, r[last], np.nan)}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
