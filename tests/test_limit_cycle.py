@@ -9,11 +9,15 @@ import numpy as np
 import pytest
 
 import pendjax as pj
+from pendjax.atlas.lookup import Lookup
+from pendjax.atlas.query import Atlas
 from pendjax.conventions import Label, Outcome, outcome_labels
 from pendjax.dynamics import AbstractModel
 from pendjax.fastmath import EXACT
 from pendjax.region import cycles
 from pendjax.region.engine import certify
+
+from helpers import small_spec, write_atlas
 
 GRID = pj.StateGrid(beta_r=(-0.5, 0.5, 33), r=(-1.5, 1.5, 33))
 OPTIONS = pj.RegionOptions(grid=GRID, extend=2)
@@ -101,3 +105,47 @@ def test_limit_cycle_is_a_code_of_its_own(codes):
     assert len(set(values)) == len(values) and int(codes.LIMIT_CYCLE) < 0
     assert int(Label.LIMIT_CYCLE) not in (int(Outcome.DIVERGED), int(Outcome.NOT_COMPUTED),
                                           pj.conventions.NO_SLOT, int(Label.INVALID))
+
+
+# -- the classifier: answered where every bracketing node holds the cycle ------------------------
+
+CYCLE_SPEC = small_spec("[sweep.vx]\nvx = [10.0, 20.0, 30.0]\n")
+
+
+def _cycle_columns(c, beta_r, r):
+    """Stable on r ∈ [−0.5, 0.5]; a LIMIT_CYCLE run r ∈ [0.75, 1.25] at v_x = 10 and 20, DIVERGED
+    there at v_x = 30; DIVERGED elsewhere."""
+    vx = np.asarray(c["vx"]).reshape(-1)
+    n, nb = vx.size, len(beta_r)
+    r = np.asarray(r)
+    labels = np.where(np.abs(r) <= 0.5, 0, int(Outcome.DIVERGED))
+    labels = np.broadcast_to(labels, (n, nb, r.size)).astype(np.int8).copy()
+    run = (r >= 0.75) & (r <= 1.25)
+    labels[(vx < 25.0)[:, None, None] & run[None, None, :] & np.ones((n, nb, 1), bool)] = \
+        int(Outcome.LIMIT_CYCLE)
+    return {"interval_lo": np.full((n, nb, 1), -0.5), "interval_hi": np.full((n, nb, 1), 0.5),
+            "exists": np.ones(n, np.int8), "labels": labels}
+
+
+@pytest.fixture(scope="module")
+def cycle_atlas(tmp_path_factory):
+    path = write_atlas(tmp_path_factory.mktemp("cycle") / "cycle.h5", CYCLE_SPEC, _cycle_columns)
+    return Lookup.open(path), Atlas.open(path)
+
+
+@pytest.mark.parametrize("vx, r, expected", [
+    (10.0, 1.0, Label.LIMIT_CYCLE), (20.0, 0.75, Label.LIMIT_CYCLE),  # nodes
+    (15.0, 1.0, Label.LIMIT_CYCLE), (17.5, 1.25, Label.LIMIT_CYCLE),  # both nodes hold it
+    (25.0, 1.0, Label.UNDECIDED),                                     # one node holds it
+    (30.0, 1.0, Label.UNSTABLE_REGION_EXISTS), (15.0, 0.0, Label.STABLE),
+    (15.0, 1.4, Label.UNDECIDED)])  # cycle points count as undecided ones for the edge (3 of 13)
+def test_the_classifier_answers_a_cycle_held_by_the_bracketing_nodes(cycle_atlas, vx, r, expected):
+    lookup, atlas = cycle_atlas
+    q = dict(beta_r=np.array([0.1, -0.3]), r=np.full(2, r), vx=np.full(2, vx))
+    numpy = lookup.classify(**q)
+    jax_path = atlas.classify(**{k: jnp.asarray(v) for k, v in q.items()})
+    scalar = lookup.classify(0.1, r, vx=vx)
+    assert [Label(v) for v in numpy.label] == [expected] * 2
+    np.testing.assert_array_equal(np.asarray(jax_path.label), numpy.label)
+    assert scalar.label is expected
+    assert expected.name in repr(numpy) or expected is not Label.LIMIT_CYCLE

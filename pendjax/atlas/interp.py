@@ -11,8 +11,11 @@ jax.numpy namespace that `pendjax.atlas.query` builds with `rule.namespace` and 
 **What a node holds.** `load` lays the surfaces of a sweep out as one row per (condition, β_r
 column) node with everything a query needs from it (`FIELDS`; stored field-major: the fastest
 gather on numpy and XLA:CPU alike is one per field):
-`exists` (0/1), `undecided` (the column's UNDECIDED grid points; all n_r of them where the column
-holds more stable intervals than the file stores, since the others are unknown), and per stable
+`exists` (0/1), `undecided` (the column's UNDECIDED and LIMIT_CYCLE grid points — neither is
+known to be on either side of the stable region's edge —; all n_r of them where the column
+holds more stable intervals than the file stores, since the others are unknown), `cycle` (1
+where the column's LIMIT_CYCLE points form one run of grid points) and `cycle·lo`, `cycle·hi`
+(that run's lowest and highest r, rad/s; 0 where there is none), and per stable
 interval k < K (K: the most any column of the sweep holds, ≤ the file's `interval` dimension) its
 presence v_k (0/1) and bounds v_k·lo_k, v_k·hi_k (rad/s; 0 where absent). A file older than
 version 3 gives each column its envelope [r_lo, r_hi] as the one interval.
@@ -50,6 +53,10 @@ version 3 gives each column its envelope [r_lo, r_hi] as the one interval.
      Δr the grid's r step), or more than `UNDECIDED_SHARE` of the column undecided, or no
      interval present and ν ≥ 1/2 (a column without a stable point holding undecided ones).
      STABLE answers come from converged grid points and stay STABLE;
+   - a **limit cycle's run** [C_lo/C, C_hi/C] (interpolated as the intervals are) holds r where
+     C > 0: where also every vertex holds a run (C = 1) and `E ≥ 1/2`, `LIMIT_CYCLE` (margin as
+     for the labels below); where r is also in a present stable interval, the two contest it:
+     `UNDECIDED` (never at a node, where the two are disjoint);
    - else `UNSTABLE_REGION_EXISTS` where `E ≥ 1/2`, else `NO_STABLE_REGION` (existence comes
      from the equilibria, which do not depend on the integration horizon). A present interval
      implies `E ≥ 1/2` (a stable column implies `exists`).

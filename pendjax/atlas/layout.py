@@ -21,7 +21,7 @@ from .. import conventions as cv
 TOL = 1e-6
 """Relative tolerance (of max(1, |axis end|)) for matching a fixed axis or an axis end."""
 
-FIELDS = ("exists", "undecided")
+FIELDS = ("exists", "undecided", "cycle", "cycle_lo", "cycle_hi")
 """The first fields of a node row; interval k adds (v_k, v_k·lo_k, v_k·hi_k) after them."""
 
 
@@ -157,8 +157,15 @@ def load(sweep, nominal: dict | None = None) -> tuple[SweepMeta, Data]:
     count = np.asarray(sweep.read("n_intervals")).reshape(-1).astype(np.int64)
     undecided = np.asarray(sweep.read("n_undecided_column")).reshape(-1).astype(np.float64)
     held = np.minimum(count, lo.shape[1])
+    # a LIMIT_CYCLE point is undecided as to the stable region's edge, as it was before cycles
+    # were detected, so every other answer stays what it was
+    undecided = undecided + np.asarray(sweep.read("n_limit_cycle_column")).reshape(-1)
     undecided = np.where(count > held, float(r.size), undecided)  # unstored intervals: unknown
-    columns = [np.repeat(exists, nb), undecided]
+    c_lo = np.asarray(sweep.read("limit_cycle_lo"), np.float64).reshape(-1)
+    c_hi = np.asarray(sweep.read("limit_cycle_hi"), np.float64).reshape(-1)
+    cycle = np.isfinite(c_lo) & np.isfinite(c_hi)
+    columns = [np.repeat(exists, nb), undecided, cycle.astype(np.float64),
+               np.where(cycle, c_lo, 0.0), np.where(cycle, c_hi, 0.0)]
     for k in range(max(1, int(held.max(initial=0)))):
         valid = (k < held) & np.isfinite(lo[:, k]) & np.isfinite(hi[:, k])
         columns += [valid.astype(np.float64), np.where(valid, lo[:, k], 0.0),

@@ -15,7 +15,7 @@ import types
 import numpy as np
 
 from ..conventions import Label
-from .layout import Data, SweepMeta
+from .layout import FIELDS, Data, SweepMeta
 
 UNDECIDED_SHARE = 0.1
 """A query outside the stable intervals is UNDECIDED where more than this share of its column's
@@ -24,9 +24,9 @@ grid points (interpolated) is UNDECIDED."""
 CONTESTED = 1e-12
 """Weight below which vertices count as agreeing on an interval (rounding of exact 0/1 sums)."""
 
-_STABLE, _UNSTABLE, _NONE, _UNDECIDED, _INVALID = (int(v) for v in (
+_STABLE, _UNSTABLE, _NONE, _UNDECIDED, _INVALID, _CYCLE = (int(v) for v in (
     Label.STABLE, Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION, Label.UNDECIDED,
-    Label.INVALID))
+    Label.INVALID, Label.LIMIT_CYCLE))
 
 
 # -- the rule --------------------------------------------------------------------------------------
@@ -93,7 +93,8 @@ def locate(xp, axis, lo: float, hi: float, inv_step, x, table=None):
 
 def _interval(xp, fields: list, k: int, r):
     """(weight W_k, lo_k, hi_k, signed distance to its nearer edge, rad/s) of interval k."""
-    weight, lo, hi = fields[2 + 3 * k: 5 + 3 * k]
+    first = len(FIELDS) + 3 * k
+    weight, lo, hi = fields[first: first + 3]
     safe = xp.where(weight > 0.0, weight, 1.0)
     lo, hi = lo / safe, hi / safe
     return weight, lo, hi, xp.minimum(r - lo, hi - r)
@@ -101,7 +102,7 @@ def _interval(xp, fields: list, k: int, r):
 
 def _decide(xp, meta: SweepMeta, fields: list, r):
     """(label, margin, undecided share) from the interpolated fields (steps 3–5)."""
-    exist, count = fields[0], fields[1]
+    exist, count, cycle, cycle_lo, cycle_hi = fields[:len(FIELDS)]
     weight0, lo0, top, m = _interval(xp, fields, 0, r)
     margin, split = xp.where(weight0 >= 0.5, m, -xp.inf), False
     for k in range(1, meta.intervals):
@@ -113,10 +114,18 @@ def _decide(xp, meta: SweepMeta, fields: list, r):
     stable = (margin >= 0.0) & xp.logical_not(contested)
     unknown = ((-margin <= count * meta.r_step) | (count > UNDECIDED_SHARE * meta.n_r)
                | ((weight0 < 0.5) & (count >= 0.5)) | contested)
+    # a cycle's run of r: at r where some vertex holds one (its run interpolated like the
+    # intervals); answered where every vertex holds one, contesting a stable answer
+    safe = xp.where(cycle > 0.0, cycle, 1.0)
+    on_cycle = (cycle > CONTESTED) & (r >= cycle_lo / safe) & (r <= cycle_hi / safe)
+    both = stable & on_cycle
+    stable = stable & xp.logical_not(both)
     exists = exist >= 0.5
-    undecided = exists & xp.logical_not(stable) & unknown
-    label = xp.where(stable, _STABLE, xp.where(undecided, _UNDECIDED,
-                                               xp.where(exists, _UNSTABLE, _NONE)))
+    undecided = exists & xp.logical_not(stable) & (unknown | both)
+    held = exists & xp.logical_not(stable) & xp.logical_not(both) & on_cycle & (
+        cycle >= 1.0 - CONTESTED)
+    label = xp.where(stable, _STABLE, xp.where(held, _CYCLE, xp.where(
+        undecided, _UNDECIDED, xp.where(exists, _UNSTABLE, _NONE))))
     return label, xp.where(undecided, xp.nan, margin), count / meta.n_r
 
 
