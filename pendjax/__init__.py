@@ -30,6 +30,7 @@ _EXPORTS = {
     "StateGrid": "grid", "Window": "grid", "Region": "region", "stable_region": "region",
     "classify_states": "region",
     "DIVERGED": "conventions:Outcome.DIVERGED", "UNDECIDED": "conventions:Outcome.UNDECIDED",
+    "LIMIT_CYCLE": "conventions:Outcome.LIMIT_CYCLE",
     "STABLE_STATE": "conventions:Label.STABLE",
     "UNSTABLE_REGION_EXISTS": "conventions:Label.UNSTABLE_REGION_EXISTS",
     "NO_STABLE_REGION": "conventions:Label.NO_STABLE_REGION",

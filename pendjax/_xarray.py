@@ -7,11 +7,12 @@ conversion raises an `ImportError` saying so. (`xarray.open_datatree(path, engin
 reads an atlas file lazily, as stored, if h5netcdf is installed too.)
 
 **Decoding.** With `decode=True` (the default) the coded variables read by name: `label` (the
-`Label` of every grid point: STABLE, UNSTABLE_REGION_EXISTS, NO_STABLE_REGION, UNDECIDED), and
+`Label` of every grid point: STABLE, UNSTABLE_REGION_EXISTS, NO_STABLE_REGION, UNDECIDED,
+LIMIT_CYCLE), and
 `eq_kind` (`EquilibriumKind`: STABLE, SADDLE, UNSTABLE, NONE) hold the member names as `str`
 (object arrays, so `ds.label == "STABLE"` works and `Label[name]` maps a name back), and the 0/1
 masks (`exists`, `multi_interval`) are booleans. `labels` (the attractor slot of each grid point,
-or DIVERGED / UNDECIDED) stays an integer index. With `decode=False` every coded variable holds its
+or DIVERGED / UNDECIDED / LIMIT_CYCLE) stays an integer index. With `decode=False` every coded variable holds its
 integer codes with the CF `flag_values` / `flag_meanings` attributes, as in an atlas file.
 """
 
@@ -44,7 +45,8 @@ def require_xarray():
 # writes them (tests/test_xarray.py checks that the two stay the same)
 R_UNITS, BETA_UNITS = cv.R.units, cv.BETA_R.units
 REGION_VARIABLES = {
-    "labels": ("1", "attractor slot of each grid point (index into eq_*), -1 diverged, -2 undecided"),
+    "labels": ("1", "attractor slot of each grid point (index into eq_*), -1 diverged, -2 undecided, "
+               "-6 limit_cycle"),
     "r_lo": (R_UNITS, "lower bound of the stable region in each beta_r column (NaN: no stable point)"),
     "r_hi": (R_UNITS, "upper bound of the stable region in each beta_r column (NaN: no stable point)"),
     "interval_lo": (R_UNITS, "lower bound of each stable r-interval of a beta_r column, ascending "
@@ -54,6 +56,11 @@ REGION_VARIABLES = {
     "n_intervals": ("1", "stable r-intervals in each beta_r column (beyond the interval dimension "
                     "only the first are stored)"),
     "n_undecided_column": ("1", "grid points of each beta_r column left UNDECIDED at the horizon"),
+    "n_limit_cycle_column": ("1", "grid points of each beta_r column found on a limit cycle"),
+    "limit_cycle_lo": (R_UNITS, "lowest r of a column's limit-cycle points where they form one run "
+                       "of grid points (NaN: none, or several runs)"),
+    "limit_cycle_hi": (R_UNITS, "highest r of a column's limit-cycle points where they form one run "
+                       "(NaN: none, or several runs)"),
     "multi_interval": ("1", "1 where a column's stable points form more than one interval"),
     "area": ("rad^2/s", "area of the stable region inside the window"),
     "exists": ("1", "1 where a stable equilibrium exists (in the escape box)"),
@@ -61,6 +68,7 @@ REGION_VARIABLES = {
     "n_stable": ("1", "grid points in the stable region"),
     "n_diverged": ("1", "grid points whose trajectory diverged"),
     "n_undecided": ("1", "grid points left UNDECIDED at the horizon"),
+    "n_limit_cycle": ("1", "grid points found on a limit cycle"),
     "eq_beta_r": (BETA_UNITS, "equilibrium beta_r, searched over the escape box (NaN: empty slot)"),
     "eq_r": (R_UNITS, "equilibrium yaw rate (NaN: empty slot)"),
     "eq_kind": ("1", "equilibrium type: 0 stable, 1 saddle, 2 unstable, -4 none (empty slot)"),
@@ -70,7 +78,7 @@ REGION_VARIABLES = {
 """Variable → (units, long_name) of `Region.to_xarray`, those of an atlas sweep."""
 
 LABEL_LONG_NAME = ("stability label of each grid point (Label: STABLE, UNSTABLE_REGION_EXISTS, "
-                   "NO_STABLE_REGION, UNDECIDED)")
+                   "NO_STABLE_REGION, UNDECIDED, LIMIT_CYCLE)")
 INDEX_LONG_NAMES = {"slot": "equilibrium slot (sorted by beta_r)",
                     "eig": "eigenvalue index (larger real part first)",
                     "interval": "stable r-interval of a column (ascending r)"}
@@ -81,6 +89,21 @@ def grid_labels(labels, exists) -> np.ndarray:
     """int8 `Label` codes of grid points from their slot/`Outcome` codes (..., nβ, nr) and the
     existence of a stable equilibrium at their condition (...,) (`conventions.outcome_labels`)."""
     return cv.outcome_labels(labels, np.asarray(exists, bool)[..., None, None])
+
+
+def limit_cycle_columns(labels, r) -> dict[str, np.ndarray]:
+    """The version 5 column variables of grid labels (..., nβ, nr) on the r axis `r`:
+    `n_limit_cycle_column` and the r-run `limit_cycle_lo`/`limit_cycle_hi` (NaN where a column
+    holds no LIMIT_CYCLE point or more than one run of them)."""
+    cyc = np.asarray(labels) == int(Outcome.LIMIT_CYCLE)
+    n = np.sum(cyc, axis=-1, dtype=np.int16)
+    any_ = n > 0
+    first = np.argmax(cyc, axis=-1)
+    last = cyc.shape[-1] - 1 - np.argmax(cyc[..., ::-1], axis=-1)
+    one_run = any_ & (last - first + 1 == n)
+    r = np.asarray(r, np.float64)
+    return {"n_limit_cycle_column": n, "limit_cycle_lo": np.where(one_run, r[first], np.nan),
+            "limit_cycle_hi": np.where(one_run, r[last], np.nan)}
 
 
 def coded(values, kinds: type[enum.IntEnum], decode: bool, dtype="i1"):
@@ -206,11 +229,13 @@ def region_dataset(region, cond=None, decode: bool = True):
             "n_intervals": (column, np.asarray(summary.n_intervals).astype(np.int16), {}),
             "n_undecided_column": (column, np.sum(labels == int(Outcome.UNDECIDED), axis=-1,
                                                   dtype=np.int16), {}),
+            **{k: (column, v, {}) for k, v in limit_cycle_columns(labels, region.grid.axes()[1]).items()},
             "multi_interval": (column, *mask(np.asarray(summary.multi_interval), decode)),
             "area": (batch, np.asarray(summary.area), {}),
             "n_stable": (batch, counts[..., 0].astype(np.int32), {}),
             "n_diverged": (batch, counts[..., 1].astype(np.int32), {}),
             "n_undecided": (batch, counts[..., 2].astype(np.int32), {}),
+            "n_limit_cycle": (batch, counts[..., 3].astype(np.int32), {}),
         })
     if summary is not None and summary.unexplained is not None:
         data["unexplained"] = (batch, np.asarray(summary.unexplained).astype(np.int32),

@@ -223,8 +223,8 @@ its colours; ours are matplotlib's tab:green, tab:red, tab:blue, grey and tab:pu
 LABEL_LEGENDS = {Label.STABLE: "stable ○", Label.UNSTABLE_REGION_EXISTS:
                  "unstable, a stable region exists ★", Label.NO_STABLE_REGION:
                  "unstable, no stable region △", Label.UNDECIDED: "undecided",
-                 Label.LIMIT_CYCLE: "limit cycle ◇"}
-"""Legend entry of each stability label, with the paper's marker (○ ★ △; ◇ ours, for a limit
+                 Label.LIMIT_CYCLE: "limit cycle ⬡"}
+"""Legend entry of each stability label, with the paper's marker (○ ★ △; ⬡ ours, for a limit
 cycle, which the paper does not label)."""
 
 

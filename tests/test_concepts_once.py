@@ -82,7 +82,7 @@ def _region(method_separatrix: bool = False) -> Region:
                             r_hi=np.where([False, True, False], 0.75, nan),
                             intervals=np.full((3, 2, 2), np.nan), n_intervals=np.array([0, 1, 0]),
                             multi_interval=np.zeros(3, bool), area=np.float64(0.75),
-                            counts=np.array([2, 9, 1], np.int32))
+                            counts=np.array([2, 9, 1, 0], np.int32))
     stats = LabelStats(reasons=np.array([0, 1, 0], np.int32), integrated=np.int32(12),
                        certified=np.int32(3))
     return Region(labels=labels, equilibria=eq, primary=np.int32(0), grid=grid, summary=summary,

@@ -34,7 +34,7 @@ def test_region_of_one_condition_reads_with_units_and_names(region):
     lines = text.splitlines()
     assert lines[0] == ("Region(one condition; grid β_r 24 × r 24 over [-0.5, +0.5] rad × "
                         "[-1.5, +1.5] rad/s)")
-    stable, diverged, undecided = (int(v) for v in region.summary.counts)
+    stable, diverged, undecided, _ = (int(v) for v in region.summary.counts)
     assert f"stable: {stable} of 576 grid points" in text
     assert f"area {float(region.summary.area):.4g} rad²/s" in text
     assert f"undecided: {undecided} grid points; diverged: {diverged}" in text

@@ -45,7 +45,8 @@ def test_equilibrium_labeler_separates_the_three_cases():
     assert labels.tolist() == [pj.Label.STABLE, pj.Label.UNSTABLE_REGION_EXISTS,
                                pj.Label.NO_STABLE_REGION]
     assert set(REPORTED_LABELS) == {pj.Label.STABLE, pj.Label.UNSTABLE_REGION_EXISTS,
-                                    pj.Label.NO_STABLE_REGION, pj.Label.UNDECIDED}
+                                    pj.Label.NO_STABLE_REGION, pj.Label.UNDECIDED,
+                                    pj.Label.LIMIT_CYCLE}
 
 
 def test_the_paper_car_runs_and_labels_with_the_calibrated_preset():

@@ -127,7 +127,9 @@ def test_region_to_xarray_matches_the_arrays_and_units():
     codes = region.to_xarray(cond, decode=False)
     np.testing.assert_array_equal(codes.eq_kind.values, kinds)
     assert codes.label.attrs["flag_meanings"].startswith("stable unstable_region_exists")
-    assert codes.labels.attrs["flag_meanings"].startswith("diverged undecided not_computed slot_0")
+    assert codes.labels.attrs["flag_meanings"].startswith("diverged undecided not_computed "
+                                                          "limit_cycle slot_0")
+    np.testing.assert_array_equal(ds.n_limit_cycle.values, np.asarray(region.summary.counts[..., 3]))
     # the atlas's names, units and long names
     for name in ds.data_vars:
         if name in store.VARIABLES:

@@ -2,7 +2,8 @@
 imports it).
 
 `Lookup.open(path)` reads the stability surfaces of an atlas file into memory; `classify(...)`
-labels states (STABLE, UNSTABLE_REGION_EXISTS, NO_STABLE_REGION, UNDECIDED, INVALID; `Label`) and
+labels states (STABLE, UNSTABLE_REGION_EXISTS, NO_STABLE_REGION, UNDECIDED, LIMIT_CYCLE, INVALID;
+`Label`) and
 gives their signed yaw-rate margin in rad/s; `assess(...)` adds the share of the atlas data behind
 each answer that is UNDECIDED. Every answer also says where it was computed: `sweep`,
 `condition` (the condition axes at the values used), `clipped` and `nominal` (what was moved onto

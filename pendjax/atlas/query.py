@@ -7,7 +7,8 @@ condition axes and β_r; `atlas.assess(...)` adds the UNDECIDED share of the dat
 answer. The algorithm is stated in `pendjax.atlas.interp` (shared with the numpy-only
 `pendjax.atlas.lookup`, which gives the same answers): labels are `Label.STABLE`,
 `UNSTABLE_REGION_EXISTS`, `NO_STABLE_REGION` (docs/model.md §5), `UNDECIDED` (the stored data do
-not decide; margin NaN) and `INVALID` (NaN input, or an out-of-range query with
+not decide; margin NaN), `LIMIT_CYCLE` (every bracketing node holds a limit cycle there) and
+`INVALID` (NaN input, or an out-of-range query with
 `out_of_range="nan"`). Outside a JAX transformation an answer also says where it was computed
 (`sweep`, `condition`, `clipped`, `nominal`; see `pendjax.atlas.lookup`).
 

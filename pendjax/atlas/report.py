@@ -67,7 +67,9 @@ def _sweep(s, rows: int) -> list[str]:
     undecided = s.read("n_undecided")
     lines.append(f"  stable equilibrium exists at {int(exists.sum())}/{exists.size} conditions; "
                  f"area {_fmt(np.nanmin(area))}…{_fmt(np.nanmax(area))}{_unit(s, 'area')}; "
-                 f"{int(undecided.sum())} undecided grid points")
+                 f"{int(undecided.sum())} undecided grid points, "
+                 f"{int(s.read('n_limit_cycle').sum())} on a limit cycle"
+                 + ("" if s.format_version >= 5 else " (built without cycle detection)"))
     if "delta_c" in s.variables:
         lines += [f"  {_critical_text(s, name)}" for name in ("delta_c", "delta_c_neg")]
     return lines + _table(s, area, exists, undecided, rows)
@@ -220,6 +222,7 @@ def sweep_json(s) -> dict:
                    "stable_points": int(s.read("n_stable").sum()),
                    "diverged_points": int(s.read("n_diverged").sum()),
                    "undecided_points": int(s.read("n_undecided").sum()),
+                   "limit_cycle_points": int(s.read("n_limit_cycle").sum()),
                    "multi_interval_columns": int(s.read("multi_interval").astype(bool).sum())},
         "area": _stats(s.read("area"), s.units("area")),
     }

@@ -36,7 +36,8 @@ MAX_TOTAL_CELLS = 2 ** 21
 """Most shown grid points in one page, over all nodes of all sweeps (6 bytes each before gzip:
 display code, classifier label, float32 margin)."""
 
-DISPLAY = (Label.STABLE, Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION, Label.UNDECIDED)
+DISPLAY = (Label.STABLE, Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION, Label.UNDECIDED,
+           Label.LIMIT_CYCLE)
 """Display code (index) → label: the values of the map image and of the digest."""
 
 EQUILIBRIUM_MARKERS = {
@@ -104,7 +105,7 @@ def float_list(a) -> list:
 
 
 def node_columns(state: dict, codes, beta_r, r, *, equilibria, r_lo, r_hi, area: float,
-                 counts: tuple[int, int, int], delta_c: tuple[float, float] | None = None,
+                 counts: tuple[int, ...], delta_c: tuple[float, float] | None = None,
                  classified=None) -> dict:
     """Everything one node's map and readout show, as one row of columns.
 
@@ -112,8 +113,8 @@ def node_columns(state: dict, codes, beta_r, r, *, equilibria, r_lo, r_hi, area:
     its "condition": the five axes, SI units); `codes` (nβ', nr') display codes at the shown
     points `beta_r`, `r` (rad, rad/s, uniform); `equilibria`: (β_r, r, kind) of the node's slots
     (rad, rad/s, `EquilibriumKind`; NaN slots and NONE left out); `r_lo`, `r_hi`: the envelope
-    over the stored grid's β_r (rad/s); `area` (rad²/s); `counts` (stable, diverged, UNDECIDED
-    grid points); `delta_c`: (δ_c, δ_c(−)) in rad where stored; `classified`: (labels, margins)
+    over the stored grid's β_r (rad/s); `area` (rad²/s); `counts` (stable, diverged, UNDECIDED,
+    LIMIT_CYCLE grid points); `delta_c`: (δ_c, δ_c(−)) in rad where stored; `classified`: (labels, margins)
     of the classifier at the shown points (int8 `Label` codes and float32 rad/s, each
     (nβ', nr')), or None (no classifier: the live app's map).
 
@@ -137,10 +138,11 @@ def node_columns(state: dict, codes, beta_r, r, *, equilibria, r_lo, r_hi, area:
     return out
 
 
-def summary_html(cond: dict, area: float, counts: tuple[int, int, int], eq_kind,
+def summary_html(cond: dict, area: float, counts: tuple[int, ...], eq_kind,
                  delta_c: tuple[float, float] | None) -> str:
     """The readout of one condition: the condition (all five axes), the area (rad²/s), δ_c and
-    δ_c(−) where given, the grid-point counts (stable, diverged, UNDECIDED) and the equilibria."""
+    δ_c(−) where given, the grid-point counts (stable, diverged, UNDECIDED, LIMIT_CYCLE) and the
+    equilibria."""
     kinds = np.asarray(eq_kind)
     eqs = ", ".join(f"{int(np.count_nonzero(kinds == k))} {EQUILIBRIUM_MARKERS[k]['legend_label']}"
                     for k in EQ_KEYS)
@@ -152,9 +154,9 @@ def summary_html(cond: dict, area: float, counts: tuple[int, int, int], eq_kind,
                               else "δ_c: none (no saddle-node)")
         if math.isfinite(neg):
             lines[-1] += " · " + quantity("delta", neg).replace("δ", "δ_c(−)", 1)
-    n_stable, n_diverged, n_undecided = counts
+    n_stable, n_diverged, n_undecided, n_cycle = counts
     lines.append(f"grid points: {n_stable} stable, {n_diverged} diverged, "
-                 f"{n_undecided} undecided")
+                 f"{n_undecided} undecided, {n_cycle} limit cycle")
     lines.append(f"equilibria: {eqs}")
     return "<br>".join(lines)
 
@@ -206,7 +208,8 @@ class SweepNodes:
         self.codes = display_codes(flat("labels", self.grid_shape)[:, ::k, ::k], self.exists)
         self.r_lo, self.r_hi = flat("r_lo", (self.grid_shape[0],)), flat("r_hi", (self.grid_shape[0],))
         self.area = flat("area", ())
-        self.counts = np.stack([flat(f"n_{c}", ()) for c in ("stable", "diverged", "undecided")], -1)
+        self.counts = np.stack([flat(f"n_{c}", ()) for c in ("stable", "diverged", "undecided",
+                                                                    "limit_cycle")], -1)
         self.eq = [np.asarray(sweep.read(v)).reshape(self.size, -1)
                    for v in ("eq_beta_r", "eq_r", "eq_kind")]
         self.delta_c = None

@@ -15,7 +15,7 @@ ones are downsampled (`nodes.display_stride`; the page says so).
 
 **Testing hooks.** The page defines `window.pendjaxExplorer` with `digest()` (the map shown for
 the selected sweep: `"<nβ>x<nr>:<FNV-1a 32-bit hex>"` over its display codes — 0 STABLE, 1
-UNSTABLE_REGION_EXISTS, 2 NO_STABLE_REGION, 3 UNDECIDED — one byte per shown point, β_r-major,
+UNSTABLE_REGION_EXISTS, 2 NO_STABLE_REGION, 3 UNDECIDED, 4 LIMIT_CYCLE — one byte per shown point, β_r-major,
 i.e. in the order [i, j]), `state()` (the node shown: sweep, flat node index, axis indices and
 condition) and `readout()` (the text of the hover/click readout).
 

@@ -48,9 +48,9 @@ TYPICAL_AY_MAX = 0.5 * G
 gives 9°, 0.7 g 12°)."""
 
 REPORTED_LABELS = (Label.STABLE, Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION,
-                   Label.UNDECIDED)
+                   Label.UNDECIDED, Label.LIMIT_CYCLE)
 """The labels of a run's instants, in Table III's order: STABLE ○, UNSTABLE_REGION_EXISTS ★,
-NO_STABLE_REGION △, UNDECIDED."""
+NO_STABLE_REGION △, UNDECIDED, then LIMIT_CYCLE ⬡ (the region labeller's; not the paper's)."""
 
 
 # -- vehicle and tire ----------------------------------------------------------------------------
@@ -296,11 +296,12 @@ class DriverRun:
         return {k.name: float(np.sum(labels == k)) / n for k in REPORTED_LABELS}
 
     def unstable_stretches(self) -> list[dict]:
-        """The runs of consecutive labelled instants outside the stable region (★ or △; UNDECIDED
-        instants neither start nor end one), each a dict: `t` (start, end) s, `s` (start, end) m,
+        """The runs of consecutive labelled instants outside the stable region (★, △ or ⬡, a limit
+        cycle; UNDECIDED instants neither start nor end one), each a dict: `t` (start, end) s, `s` (start, end) m,
         `n` instants, `labels` (names present), `ax_min` (most negative a_x, m/s²),
         `load_shift_min`, `slip_f_min`, `slip_r_min` (most negative, over the stretch)."""
-        bad = np.isin(self.labels, (Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION))
+        bad = np.isin(self.labels, (Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION,
+                                    Label.LIMIT_CYCLE))
         out, k = [], 0
         idx, s_lab = self.label_index, self.label_s
         ax = np.asarray(self.signals.ax)

@@ -4,7 +4,8 @@
 - Stability label of a state at its condition (Figs. 11–13): STABLE ○ (empty circle),
   UNSTABLE_REGION_EXISTS ★ (solid star), NO_STABLE_REGION △ (empty triangle); the text copy of the
   paper loses its colours, so ours are green, red and blue. UNDECIDED states (no verdict within
-  the horizon) are grey diamonds.
+  the horizon) are grey thin diamonds, LIMIT_CYCLE states (found on a closed orbit, which the
+  paper does not label) purple hexagons.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ LABEL_STYLES = {
     label: dict(marker=marker, edgecolors=LABEL_COLOURS[label], label=LABEL_LEGENDS[label],
                 facecolors=LABEL_COLOURS[label] if label in _FILLED else "none")
     for label, marker in ((Label.STABLE, "o"), (Label.UNSTABLE_REGION_EXISTS, "*"),
-                          (Label.NO_STABLE_REGION, "^"), (Label.UNDECIDED, "d"))
+                          (Label.NO_STABLE_REGION, "^"), (Label.UNDECIDED, "d"),
+                          (Label.LIMIT_CYCLE, "h"))
 }
 """Stability label → `Axes.scatter` keyword arguments (paper Figs. 11–13)."""
 

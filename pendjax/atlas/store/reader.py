@@ -102,6 +102,7 @@ class SweepData:
 
     def __init__(self, group: h5py.Group, path, format_version: int):
         self._g, self._path, self._version = group, path, format_version
+        self.format_version = format_version
         self.name = group.name.lstrip("/")
         self.dims: tuple[str, ...] = tuple(as_text(group.attrs["dims"]).split())
         self.ties: dict[str, str] = dict(t.split("=") for t in as_text(group.attrs["ties"]).split())
