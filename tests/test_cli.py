@@ -67,7 +67,8 @@ def test_info_json_describes_the_atlas_as_lookup_sees_it(synthetic, capsys):
         assert s["conditions"] == conditions.size
         assert s["grid"]["beta_r"]["units"] == "rad" and s["grid"]["r"]["units"] == "rad/s"
         assert s["area"]["units"] == "rad^2/s" and s["delta_c"] is None  # spec: critical = false
-        assert set(s["counts"]) >= {"stable_equilibrium_exists", "undecided_points"}
+        assert set(s["counts"]) >= {"stable_equilibrium_exists", "undecided_points",
+                                    "limit_cycle_points"}
     slip = info["sweeps"][1]
     assert slip["ties"] == {"slip_r": "slip_f"} and slip["axes"]["slip_r"]["tied_to"] == "slip_f"
     assert main(["atlas", "info", str(synthetic), "--json", "--spec"]) == 0

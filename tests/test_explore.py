@@ -116,12 +116,13 @@ def test_every_shown_label_has_a_colour_and_a_legend():
 
 
 def test_display_codes_follow_the_labels_of_model_section_5():
-    labels = np.array([[[0, 2, -1, -2, -3]], [[-1, -1, -2, 1, -3]]], np.int8)  # two conditions
+    labels = np.array([[[0, 2, -1, -2, -3, -6]], [[-1, -1, -2, 1, -3, -6]]], np.int8)  # two conditions
     codes = nodes.display_codes(labels, np.array([True, False]))
     # no stable equilibrium at the second: NO_STABLE_REGION, an UNDECIDED point too (model.md §5)
-    np.testing.assert_array_equal(codes, [[[0, 0, 1, 3, 3]], [[2, 2, 2, 2, 3]]])
-    assert [nodes.DISPLAY[c] for c in (0, 1, 2, 3)] == [
-        Label.STABLE, Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION, Label.UNDECIDED]
+    np.testing.assert_array_equal(codes, [[[0, 0, 1, 3, 3, 4]], [[2, 2, 2, 2, 3, 2]]])
+    assert [nodes.DISPLAY[c] for c in (0, 1, 2, 3, 4)] == [
+        Label.STABLE, Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION, Label.UNDECIDED,
+        Label.LIMIT_CYCLE]
 
 
 OUTCOME_LABELS = {  # (outcome, a stable equilibrium exists) -> Label, from docs/model.md §5
@@ -129,7 +130,8 @@ OUTCOME_LABELS = {  # (outcome, a stable equilibrium exists) -> Label, from docs
     (-1, True): Label.UNSTABLE_REGION_EXISTS, (-2, True): Label.UNDECIDED,
     (-3, True): Label.INVALID, (-3, False): Label.INVALID,
     (0, False): Label.NO_STABLE_REGION, (-1, False): Label.NO_STABLE_REGION,
-    (-2, False): Label.NO_STABLE_REGION}
+    (-2, False): Label.NO_STABLE_REGION, (-6, True): Label.LIMIT_CYCLE,
+    (-6, False): Label.NO_STABLE_REGION}
 
 
 def test_one_rule_gives_the_label_of_an_outcome_to_the_library_the_xarray_and_the_page():
