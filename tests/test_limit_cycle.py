@@ -57,6 +57,7 @@ def _detect(model, x0, scale=2):
                              box=GRID.escape_box(), widths=GRID.widths, scale=scale, math=EXACT)
 
 
+@pytest.mark.slow
 def test_states_outside_the_unstable_cycle_are_limit_cycle_inside_stable():
     region = pj.stable_region(Rings(), pj.Condition(), options=OPTIONS)
     labels, rho = np.asarray(region.labels), _rho()
@@ -90,6 +91,7 @@ def test_a_state_at_rest_is_no_cycle():
     assert not bool(cycle.found)
 
 
+@pytest.mark.slow
 def test_classify_states_labels_cycles_and_keeps_no_stable_region():
     x = jnp.array([[0.05, 0.1], [0.45, 0.3], [0.0, -1.4]])
     labels = pj.classify_states(Rings(), x, pj.Condition(), options=OPTIONS)
@@ -149,3 +151,58 @@ def test_the_classifier_answers_a_cycle_held_by_the_bracketing_nodes(cycle_atlas
     np.testing.assert_array_equal(np.asarray(jax_path.label), numpy.label)
     assert scalar.label is expected
     assert expected.name in repr(numpy) or expected is not Label.LIMIT_CYCLE
+
+
+# -- the paper's car: a stable cycle about an unstable focus, between the 5-D sweep's nodes -------
+
+CAR_CYCLE = dict(delta=0.01206, vx=25.9786, slip_f=0.02664, slip_r=0.09209, load_shift=0.04381)
+"""A condition inside the default atlas's 5-D sweep, between its nodes, where the paper's car has
+an unstable focus (Re λ ≈ +0.017 1/s) circled by a stable limit cycle."""
+
+
+def _scipy_orbit(model, cond, x0, t_end=400.0):
+    """(crossing times, crossing r, the solution) of x0's orbit through β_r = x0[0] upwards, by
+    scipy's DOP853 (tolerances 1e-10): independent of pendjax's RK4 and its cycle detection."""
+    import jax
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    f = jax.jit(lambda x: model.rhs(x, cond))
+    sol = solve_ivp(lambda t, x: np.asarray(f(jnp.asarray(x))), (0.0, t_end), x0, method="DOP853",
+                    rtol=1e-10, atol=1e-12, dense_output=True, max_step=0.05)
+    b = sol.y[0] - x0[0]
+    up = np.flatnonzero((b[:-1] < 0) & (b[1:] >= 0))
+    times = np.array([brentq(lambda s: sol.sol(s)[0] - x0[0], sol.t[k], sol.t[k + 1]) for k in up])
+    return times, np.array([sol.sol(t)[1] for t in times]), sol
+
+
+@pytest.mark.slow
+def test_a_car_state_on_a_cycle_shown_by_scipy_is_limit_cycle():
+    model, cond = pj.presets.ford_explorer_paper(), pj.Condition(**CAR_CYCLE)
+    eq = pj.equilibria(model, cond)
+    kind, points = np.asarray(eq.kind), np.asarray(eq.points)
+    assert int(pj.EquilibriumKind.STABLE) in kind                 # so the label can be a cycle
+    focus = points[kind == int(pj.EquilibriumKind.UNSTABLE)][0]
+    x0 = focus + np.array([0.01, 0.0])
+    times, r_cross, sol = _scipy_orbit(model, cond, x0)
+    period = times[-1] - times[-2]
+    # scipy: the return map has a fixed point (successive crossings agree), the return time too,
+    # the orbit stays in the escape box, and it keeps away from every stable equilibrium
+    assert len(times) > 20 and np.ptp(r_cross[-3:]) < 1e-6
+    assert np.ptp(np.diff(times)[-3:]) < 1e-5 * period
+    last = sol.sol(np.linspace(times[-2], times[-1], 2000))
+    box = GRID.escape_box()
+    assert np.all((last[0] > box.beta_r[0]) & (last[0] < box.beta_r[1])
+                  & (last[1] > box.r[0]) & (last[1] < box.r[1]))
+    stable = points[kind == int(pj.EquilibriumKind.STABLE)]
+    assert np.min(np.hypot(*(last[:, :, None] - stable.T[:, None, :]))) > 0.05
+    # pendjax labels the state LIMIT_CYCLE, and finds scipy's period and extent
+    label = pj.classify_states(model, jnp.asarray(x0), cond)
+    assert pj.conventions.label_names(label) == "LIMIT_CYCLE"
+    cert = certify(model, cond, pj.RegionOptions()).certificates
+    cycle = cycles.detect_one(model, cond, cert, jnp.asarray(x0), box=box, widths=GRID.widths,
+                              scale=64, math=EXACT)
+    assert bool(cycle.found)
+    # the engine's RK4 at its step (0.05 s here) against DOP853 at 1e-10: 7e-4 of the period
+    np.testing.assert_allclose(float(cycle.period), period, rtol=2e-3)
+    np.testing.assert_allclose(np.asarray(cycle.amplitude), 0.5 * np.ptp(last, axis=1), rtol=1e-2)
