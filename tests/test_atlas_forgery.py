@@ -80,7 +80,7 @@ def test_the_good_file_reads_with_its_attributes_checked(good, capsys):
     with store.open_atlas(good) as atlas:
         assert atlas.complete and atlas.format_version == 5 and atlas.attributes_checked
     assert main(["atlas", "info", str(good)]) == 0
-    assert "pendjax-atlas v4, complete" in capsys.readouterr().out
+    assert "pendjax-atlas v5, complete" in capsys.readouterr().out
 
 
 # -- memory from a crafted file (declared sizes against what is stored) ------------------------------
@@ -226,7 +226,8 @@ def first_stable_column(v):
     (lambda p: edit(p, "delta/n_stable", lambda v: v - 5000), r"delta/n_stable: counts outside "
      r"\[0, 1024\] \(the grid points of a condition\)"),
     (lambda p: edit(p, "delta/n_diverged", lambda v: np.full_like(v, 1024)),
-     r"delta/n_stable: n_stable \+ n_diverged \+ n_undecided exceed the 1024 grid points"),
+     r"delta/n_stable: n_stable \+ n_diverged \+ n_undecided \+ n_limit_cycle exceed the 1024 grid "
+     r"points"),
     (lambda p: edit(p, "slip/n_undecided_column", lambda v: v[..., ::-1] * 0),
      r"slip/n_undecided_column: the columns' counts do not add up to n_undecided"),
     (lambda p: edit(p, "delta/exists", lambda v: np.ones_like(v)),
@@ -255,7 +256,7 @@ def test_forged_grid_labels_are_refused_when_read(good, tmp_path):
     edit(bad, "delta/labels", lambda v: np.where(v == 0, 7, v))
     with store.open_atlas(bad) as atlas:  # the open does not read the grid labels
         with pytest.raises(AtlasError, match=re.escape(str(bad)) + r".*delta/labels: holds codes "
-                           r"outside \[-1, -2, -3, 0, 1, 2\]"):
+                           r"outside \[-1, -2, -3, -6, 0, 1, 2\]"):
             atlas["delta"].read("labels")
 
 
