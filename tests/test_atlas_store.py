@@ -69,11 +69,12 @@ def fake(task, spec, rng):
         "n_intervals": count.astype(np.int16),
         "n_undecided_column": undecided,
         **store.edge_variables(labels),
+        **store.limit_cycle_columns(labels, spec.grid.axes()[1]),
         "multi_interval": (count > 1).astype(np.int8),
         "area": rng.uniform(0, 3, n), "exists": stable.any(-1).astype(np.int8),
         "primary": np.where(stable.any(-1), np.argmax(stable, -1), NO_SLOT).astype(np.int8),
         "n_stable": (labels >= 0).sum((1, 2)), "n_diverged": (labels == -1).sum((1, 2)),
-        "n_undecided": undecided.sum(-1),
+        "n_undecided": undecided.sum(-1), "n_limit_cycle": (labels == -6).sum((1, 2)),
         "eq_beta_r": rng.normal(size=(n, SLOTS)), "eq_r": rng.normal(size=(n, SLOTS)),
         "eq_kind": kind,
         "eq_eig_re": rng.normal(size=(n, SLOTS, 2)), "eq_eig_im": rng.normal(size=(n, SLOTS, 2)),
@@ -167,9 +168,9 @@ def test_xarray_datatree_shows_documented_decoded_variables_and_the_model(fake_a
                 assert ("flag_values" in ds[var].attrs) == (schema.flags is not None), var
         assert ds.r_hi.dtype == np.float64 and ds.labels.dtype == np.int8  # codes stay codes
         assert ds.interval_lo.dims[-2:] == ("beta_r", "interval") and ds.interval.size == INTERVALS
-        assert ds.labels.attrs["flag_meanings"] == ("diverged undecided not_computed slot_0 slot_1 "
-                                                    "slot_2")
-        np.testing.assert_array_equal(ds.labels.attrs["flag_values"], [-1, -2, -3, 0, 1, 2])
+        assert ds.labels.attrs["flag_meanings"] == ("diverged undecided not_computed limit_cycle "
+                                                    "slot_0 slot_1 slot_2")
+        np.testing.assert_array_equal(ds.labels.attrs["flag_values"], [-1, -2, -3, -6, 0, 1, 2])
         assert ds.primary.attrs["flag_meanings"].split()[0] == "none"
         assert ds.exists.attrs["flag_meanings"] == "no yes"
     # the resolved model, every number with its unit, rebuilds the spec's model
@@ -327,7 +328,7 @@ def test_cli_info_describes_axes_completeness_and_area_table(fake_atlas, capsys)
 def as_older(path, version: int) -> None:
     """Mark an atlas as written in an older format `version` and drop what the later versions
     added: the attribute checksums (version 4; resealed for version 4 itself), the δ_c reasons
-    (version 4) and the window's clipping record (version 5)."""
+    (version 4), the window's clipping record and the limit-cycle counts and runs (version 5)."""
     with h5py.File(path, "r+") as f:
         f.attrs["format_version"] = version
         for name in str(f.attrs["sweeps"]).split():
@@ -397,11 +398,16 @@ def test_format_v1_file_reads_and_prints_as_v2(tmp_path, fake_atlas, capsys):
         s = old["delta"]
         assert s.intervals == 1
         assert s.variables == tuple(k for k, v in store.VARIABLES.items()
-                                    if v.since < 4 or k in ("edge_points", "edge_fraction"))
+                                    if v.since < 4 or k in ("edge_points", "edge_fraction",
+                                                            "n_limit_cycle", "n_limit_cycle_column",
+                                                            "limit_cycle_lo", "limit_cycle_hi"))
         np.testing.assert_array_equal(s.read("interval_lo")[..., 0], s.read("r_lo"))
         np.testing.assert_array_equal(s.read("n_intervals"), np.isfinite(s.read("r_lo")))
         np.testing.assert_array_equal(s.read("n_undecided_column"),
                                       (s.read("labels") == -2).sum(-1))
+        # the version 5 variables too: no cycle was detected in an older file
+        assert not s.read("n_limit_cycle").any() and not s.read("n_limit_cycle_column").any()
+        assert np.isnan(s.read("limit_cycle_lo")).all()
 
 
 def test_format_v1_file_classifies_identically(tmp_path):

@@ -25,11 +25,12 @@ from .check import check_layout
 from .lock import OutputLock
 from .reader import AtlasFile, SweepData, open_atlas, progress
 from .schema import (FORMAT, FORMAT_VERSION, INDEX_AXES, JOBS, VARIABLES, Axis, GroupLayout, Var,
-                     SIDE_COUNT, edge_variables, job_variables, undecided_per_column)
+                     SIDE_COUNT, edge_variables, job_variables, limit_cycle_columns,
+                     undecided_per_column)
 from .writer import AtlasWriter
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "INDEX_AXES", "JOBS", "LOCK_SUFFIX", "PART_SUFFIX",
            "VARIABLES", "AtlasError", "AtlasFile", "AtlasWriter", "Axis", "GroupLayout",
            "OutputLock", "SIDE_COUNT", "SweepData", "Var", "check_layout", "edge_variables",
-           "final_path", "job_variables", "open_atlas", "progress", "temporary_path",
-           "undecided_per_column"]
+           "final_path", "job_variables", "limit_cycle_columns", "open_atlas", "progress",
+           "temporary_path", "undecided_per_column"]

@@ -15,6 +15,7 @@ import numpy as np
 
 from ... import conventions as cv
 from ...clipping import SIDE_LONG_NAMES, SIDES, edge_record
+from ..._xarray import limit_cycle_columns as limit_cycle_columns
 from ...conventions import NO_SLOT, EquilibriumKind, Outcome
 from .. import provenance
 
@@ -29,7 +30,10 @@ derives the new variables of an older file (`SweepData._derived`). Version 4 add
 the attributes of every object (`integrity.ATTRIBUTES_SHA256`) and why each δ_c is NaN
 (`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason). Version 5
 adds where the window clips each condition's stable set (`edge_points`, `edge_fraction` along the
-`side` index axis, `pendjax.clipping`), derived from the labels for an older file."""
+`side` index axis, `pendjax.clipping`), and the LIMIT_CYCLE code of `labels` with its counts
+(`n_limit_cycle`, `n_limit_cycle_column`) and per-column r-run (`limit_cycle_lo`,
+`limit_cycle_hi`); an older file derives both from its labels, which hold no LIMIT_CYCLE (it was
+built without cycle detection)."""
 
 LIBVER = ("v110", "v110")
 """HDF5 object formats of the files written (HDF5 ≥ 1.10 reads them): their object headers and
@@ -47,7 +51,8 @@ V1_NO_SLOT = -1
 `primary`; `SweepData.read` translates it to `NO_SLOT`, so a version 1 file reads as version 2."""
 
 DERIVED = ("interval_lo", "interval_hi", "n_intervals", "n_undecided_column", "edge_points",
-           "edge_fraction")
+           "edge_fraction", "n_limit_cycle", "n_limit_cycle_column", "limit_cycle_lo",
+           "limit_cycle_hi")
 """The version 3 and 5 variables `SweepData.read` derives for an older file
 (`SweepData._derived`)."""
 
@@ -144,7 +149,8 @@ _REASONS = ("0 saddle_node (delta_c found), 1 no_fold (none up to delta_max or t
 VARIABLES: Mapping[str, Var] = {
     "labels": Var("cond+grid", "i1", Outcome.NOT_COMPUTED, "1",
                   "attractor slot of each grid point (index into eq_*), "
-                  + _codes(Outcome.DIVERGED, Outcome.UNDECIDED), flags=Outcome, slots=True),
+                  + _codes(Outcome.DIVERGED, Outcome.UNDECIDED, Outcome.LIMIT_CYCLE), flags=Outcome,
+                  slots=True),
     "r_lo": Var("cond+beta_r", "f", np.nan, cv.R.units,
                 "lower bound of the stable region in each beta_r column (NaN: no stable point)"),
     "r_hi": Var("cond+beta_r", "f", np.nan, cv.R.units,
@@ -161,6 +167,15 @@ VARIABLES: Mapping[str, Var] = {
     "n_undecided_column": Var("cond+beta_r", "i2", -1, "1",
                               "grid points of each beta_r column left UNDECIDED at the horizon",
                               since=3),
+    "n_limit_cycle_column": Var("cond+beta_r", "i2", -1, "1",
+                                "grid points of each beta_r column found on a limit cycle",
+                                since=5),
+    "limit_cycle_lo": Var("cond+beta_r", "f", np.nan, cv.R.units,
+                          "lowest r of a column's limit-cycle points where they form one run of "
+                          "grid points (NaN: none, or several runs)", since=5),
+    "limit_cycle_hi": Var("cond+beta_r", "f", np.nan, cv.R.units,
+                          "highest r of a column's limit-cycle points where they form one run "
+                          "(NaN: none, or several runs)", since=5),
     "multi_interval": Var("cond+beta_r", "i1", 0, "1",
                           "1 where a column's stable points form more than one interval", flags=_MASK),
     "area": Var("cond", "f", np.nan, "rad^2/s", "area of the stable region within the window "
@@ -179,6 +194,7 @@ VARIABLES: Mapping[str, Var] = {
     "n_stable": Var("cond", "i4", -1, "1", "grid points in the stable region"),
     "n_diverged": Var("cond", "i4", -1, "1", "grid points whose trajectory diverged"),
     "n_undecided": Var("cond", "i4", -1, "1", "grid points left UNDECIDED at the horizon"),
+    "n_limit_cycle": Var("cond", "i4", -1, "1", "grid points found on a limit cycle", since=5),
     "eq_beta_r": Var("cond+slot", "f", np.nan, cv.BETA_R.units,
                      "equilibrium beta_r, searched over the escape box (NaN: empty slot)"),
     "eq_r": Var("cond+slot", "f", np.nan, cv.R.units, "equilibrium yaw rate (NaN: empty slot)"),
