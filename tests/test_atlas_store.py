@@ -391,6 +391,8 @@ def test_format_v1_file_reads_and_prints_as_v2(tmp_path, fake_atlas, capsys):
         printed.append(capsys.readouterr().out.splitlines())
     assert "pendjax-atlas v1, complete" in printed[1][0] and "not checksummed" in printed[1][0]
     reasons = lambda line: re.sub(r" \(.*\)$", "", line) if "delta_c" in line else line
+    assert any(line.endswith("0 on a limit cycle (built without cycle detection)") for line in printed[1])
+    printed[1] = [line.replace(" (built without cycle detection)", "") for line in printed[1]]
     assert list(map(reasons, printed[1][1:])) == list(map(reasons, printed[0][1:]))
     assert "  delta_c(-) = nan rad (reason not stored)" in printed[1]
     # the version 3 variables are derived: the envelope as one interval, UNDECIDED per column
