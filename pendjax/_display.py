@@ -55,6 +55,21 @@ def span(values, unit: str = "", fmt: str = ".4g") -> str:
     return f"{body} {unit}" if unit and unit != "1" else body
 
 
+def bound(error, confident) -> str:
+    """"; error ±0.05 rad/s, confident" (or "flagged": not confident; "no error bound" where
+    every error is NaN: INVALID, or an atlas older than version 5) of an atlas answer, for its
+    repr; "" where it has none (None) or under a JAX transformation. For arrays: the errors'
+    range and the flagged count."""
+    if error is None or confident is None or is_traced(error, confident):
+        return ""
+    e, c = np.asarray(error, dtype=float), np.asarray(confident, dtype=bool)
+    if not np.isfinite(e).any():
+        return "; no error bound, flagged"
+    if e.ndim == 0:
+        return f"; error ±{clean(float(e)):.3g} rad/s, {'confident' if c else 'flagged'}"
+    return f"; error ±{span(e, 'rad/s', '.3g')}, {int(np.count_nonzero(~c))} of {c.size} flagged"
+
+
 def code_counts(codes, kinds: type[enum.IntEnum]) -> dict[str, int]:
     """Member name → number of entries of `codes` holding it, in the enumeration's order, members
     that do not occur left out; codes outside the enumeration counted under "other"."""

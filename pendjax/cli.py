@@ -277,7 +277,9 @@ def add_query(sub) -> None:
                        "NO_STABLE_REGION) from an atlas",
                        description="Label states (beta_r, r) at conditions by interpolating the "
                        "atlas's stability surfaces, with the signed margin in rad/s (positive "
-                       "inside: the yaw-rate distance to the nearer surface), the sweep that "
+                       "inside: the yaw-rate distance to the nearer surface), its error bound in "
+                       "rad/s and whether the label is confident (|margin| > error; else flagged, "
+                       "still with its best label), the sweep that "
                        "answered and the condition it answered at (an omitted axis that the sweep "
                        "varies is taken at the atlas's nominal value, and said so; a clipped "
                        "input too). One query from the flags, or a CSV of logged samples whose "
@@ -304,16 +306,17 @@ def add_query(sub) -> None:
                    "answer names what it clipped), or label INVALID")
     p.add_argument("--json", action="store_true",
                    help="JSON instead of text/CSV: one object {label, code, margin, margin_units, "
-                   "sweep, query, condition, clipped, nominal} for a single query; with --csv JSON "
+                   "error, confident, sweep, query, condition, clipped, nominal} for a single query; with --csv JSON "
                    "Lines, one object per row (its columns: query columns as numbers, others as "
                    "text; then label, code, margin, ...); margin null where not finite")
     p.set_defaults(func=run_query)
 
 
-ANSWER_COLUMNS = ("label", "margin", "sweep", *(f"condition_{a}" for a in cv.CONDITION_NAMES),
+ANSWER_COLUMNS = ("label", "margin", "error", "confident", "sweep", *(f"condition_{a}" for a in cv.CONDITION_NAMES),
                   "clipped", "nominal")
-"""The columns `pendjax atlas query --csv` adds after the input's: the answer, the sweep that
-gave it, the condition it was computed at (SI), the inputs clipped onto the sweep and the axes
+"""The columns `pendjax atlas query --csv` adds after the input's: the answer (label, margin, its
+error bound in rad/s, and `true` where the label is confident, `false` where flagged), the sweep
+that gave it, the condition it was computed at (SI), the inputs clipped onto the sweep and the axes
 taken at the nominal value (names separated by spaces)."""
 
 
@@ -340,9 +343,12 @@ def run_query(args) -> int:
             answer = lookup.classify(**q, **opts)
             if args.json:
                 print(_json(query_json(*answer, answer.sweep, q, condition=answer.condition,
-                                       clipped=answer.clipped, nominal=answer.nominal)))
+                                       clipped=answer.clipped, nominal=answer.nominal,
+                                       error=answer.error, confident=answer.confident)))
             else:
-                print(f"{answer.label.name} margin {answer.margin:+.6g} rad/s ({answer.where()})")
+                print(f"{answer.label.name} margin {answer.margin:+.6g} rad/s, error "
+                      f"{answer.error:.3g} rad/s, {'confident' if answer.confident else 'flagged'} "
+                      f"({answer.where()})")
             return 0
         reserved = {*ANSWER_COLUMNS, *query_json(0, 0.0, "", {}, condition={})}
         header, rows, values = read_samples(args.csv, QUERY_ARGS, reserved)
@@ -359,6 +365,7 @@ def run_query(args) -> int:
     out = open(args.out, "w", newline="") if args.out else sys.stdout
     try:
         labels, margins = answer.label.tolist(), answer.margin.tolist()
+        errors, sure = answer.error.tolist(), answer.confident.tolist()
         if args.json:
             for i, row in enumerate(rows):
                 given = {c: (values[c][i] if c in values else cell) for c, cell in zip(header, row)}
@@ -367,12 +374,14 @@ def run_query(args) -> int:
                 at = {k: v[i] for k, v in condition.items()}
                 out.write(_json({**given, **query_json(labels[i], margins[i], answer.sweep,
                                                        condition=at, clipped=clipped[i],
-                                                       nominal=answer.nominal)}) + "\n")
+                                                       nominal=answer.nominal, error=errors[i],
+                                                       confident=sure[i])}) + "\n")
             return 0
         writer = csv.writer(out, lineterminator="\n")
         writer.writerow(header + list(ANSWER_COLUMNS))
         for i, row in enumerate(rows):
-            writer.writerow(row + [Label(labels[i]).name, repr(margins[i]), answer.sweep,
+            writer.writerow(row + [Label(labels[i]).name, repr(margins[i]), repr(errors[i]),
+                                   "true" if sure[i] else "false", answer.sweep,
                                    *(repr(v[i]) for v in condition.values()),
                                    " ".join(clipped[i]), " ".join(answer.nominal)])
     finally:

@@ -13,7 +13,10 @@ Reported per sweep and overall:
   one cell;
 - the classifier's UNDECIDED answers and what the integration said there, and the integration's
   UNDECIDED states and what the classifier said there (the target: never STABLE or UNSTABLE);
-- the confusion counts (integration label → classifier label).
+- the confusion counts (integration label → classifier label);
+- the mislabels among the confident answers (`Classification.confident`: |margin| > the
+  atlas's error bound; issue 31's target is none) and among the flagged ones, and the share of
+  flagged answers (aim: at most 10 %).
 
     python scripts/check_classifier.py atlas/paper.h5 [--n 16] [--states 512] [--sweep vx ...] [--seed 0]
 """
@@ -88,6 +91,7 @@ def check_sweep(lookup, spec, model, name: str, n: int, states: int, rng) -> dic
     answer = lookup.assess(**given, group=name)
     decided = (truth != Label.UNDECIDED) & (answer.label != Label.UNDECIDED)
     wrong = decided & (answer.label != truth)
+    confident = np.asarray(answer.confident, bool)
     reach = boundary_reach(lookup, name, given, answer.label)
     split = {f"<= {k}": int((wrong & (reach == k)).sum()) for k in REACH}
     split[f"> {REACH[-1]}"] = int((wrong & ~np.isfinite(reach)).sum())
@@ -96,6 +100,8 @@ def check_sweep(lookup, spec, model, name: str, n: int, states: int, rng) -> dic
     return {
         "sweep": name, "queries": truth.size, "seconds": seconds, "mislabels": int(wrong.sum()),
         "decided": int(decided.sum()), "by_cells": split,
+        "confident_mislabels": int((wrong & confident).sum()),
+        "flagged_mislabels": int((wrong & ~confident).sum()), "flagged": int((~confident).sum()),
         "answered_undecided": {name_of(t): c for (t, a), c in sorted(pairs.items())
                                if a == Label.UNDECIDED},
         "truth_undecided": {name_of(a): c for (t, a), c in sorted(pairs.items())
@@ -128,10 +134,14 @@ def main(argv=None) -> None:
               f"({row['mislabels'] / max(row['decided'], 1):.3%}); by distance to the interpolated "
               f"boundary in cells {row['by_cells']}; answered UNDECIDED where the integration said "
               f"{row['answered_undecided']}; integration UNDECIDED answered {row['truth_undecided']}; "
-              f"{row['confusion']} ({row['seconds']:.0f} s of integration)")
+              f"{row['confusion']}; mislabels confident {row['confident_mislabels']}, flagged "
+              f"{row['flagged_mislabels']}; flagged answers {row['flagged']}/{row['queries']} "
+              f"({row['flagged'] / max(row['queries'], 1):.1%}) ({row['seconds']:.0f} s of "
+              "integration)")
     total = collections.Counter()
     for row in rows:
-        total.update({k: row[k] for k in ("queries", "decided", "mislabels")})
+        total.update({k: row[k] for k in ("queries", "decided", "mislabels", "confident_mislabels",
+                                          "flagged_mislabels", "flagged")})
         total.update({f"cells {k}": v for k, v in row["by_cells"].items()})
         total.update({f"truth UNDECIDED -> {k}": v for k, v in row["truth_undecided"].items()})
         total.update({f"answered UNDECIDED, truth {k}": v for k, v in row["answered_undecided"].items()})
@@ -139,7 +149,10 @@ def main(argv=None) -> None:
     far = total[f"cells > {REACH[-1]}"] + sum(total[f"cells <= {k}"] for k in REACH[1:])
     confident = total["truth UNDECIDED -> STABLE"] + total["truth UNDECIDED -> UNSTABLE_REGION_EXISTS"]
     print(f"targets: mislabels farther than one cell from the boundary: {far} (target 0); "
-          f"integration UNDECIDED answered STABLE or UNSTABLE: {confident} (target 0)")
+          f"integration UNDECIDED answered STABLE or UNSTABLE: {confident} (target 0); "
+          f"confident mislabels: {total['confident_mislabels']} (target 0), flagged mislabels: "
+          f"{total['flagged_mislabels']}; flagged answers: {total['flagged']} of "
+          f"{total['queries']} ({total['flagged'] / max(total['queries'], 1):.1%}; aim <= 10 %)")
 
 
 if __name__ == "__main__":

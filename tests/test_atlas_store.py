@@ -147,7 +147,7 @@ def test_xarray_opens_each_sweep_with_named_dimensions_and_units(fake_atlas):
     np.testing.assert_array_equal(ds.eq_kind.attrs["flag_values"], [0, 1, 2, NO_SLOT])
     root = xr.open_dataset(path, engine="h5netcdf")
     assert root.attrs["format"] == store.FORMAT and root.attrs["complete"] == 1
-    assert root.attrs["format_version"] == store.FORMAT_VERSION == 4
+    assert root.attrs["format_version"] == store.FORMAT_VERSION == 5
 
 
 def test_xarray_datatree_shows_documented_decoded_variables_and_the_model(fake_atlas):
@@ -238,7 +238,7 @@ def test_second_writer_is_locked_out(tmp_path):
     with pytest.raises(store.AtlasError, match="was started from a different spec"):
         store.AtlasWriter.resume(part, spec_sha256="0" * 64)
     as_older(part, 2)  # a build interrupted before an upgrade of pendjax
-    with pytest.raises(store.AtlasError, match="format version 2; this one writes 4: rebuild"):
+    with pytest.raises(store.AtlasError, match="format version 2; this one writes 5: rebuild"):
         store.AtlasWriter.resume(part, spec_sha256=spec.sha256)
 
 
@@ -324,8 +324,8 @@ def test_cli_info_describes_axes_completeness_and_area_table(fake_atlas, capsys)
 
 
 def as_older(path, version: int) -> None:
-    """Mark an atlas as written in an older format `version` and drop what version 4 added:
-    the attribute checksums and the δ_c reasons."""
+    """Mark an atlas as written in an older format `version` (≤ 4) and drop what versions 4 and
+    5 added: the attribute checksums, the δ_c reasons and the margin's error bound."""
     with h5py.File(path, "r+") as f:
         f.attrs["format_version"] = version
         objects = [f]
@@ -333,7 +333,7 @@ def as_older(path, version: int) -> None:
         for obj in objects:
             obj.attrs.pop(integrity.ATTRIBUTES_SHA256, None)
         for name in str(f.attrs["sweeps"]).split():
-            for var in [k for k, v in store.VARIABLES.items() if v.since == 4 and k in f[name]]:
+            for var in [k for k, v in store.VARIABLES.items() if v.since >= 4 and k in f[name]]:
                 del f[name][var]
 
 
@@ -368,7 +368,7 @@ def test_format_v1_file_reads_and_prints_as_v2(tmp_path, fake_atlas, capsys):
             assert np.any(raw[name]["eq_kind"][...] == -1)
             assert np.any(raw[name]["primary"][...] == -1)
     with store.open_atlas(fake_atlas[0]) as new, store.open_atlas(v1) as old:
-        assert (new.format_version, old.format_version) == (4, 1)
+        assert (new.format_version, old.format_version) == (5, 1)
         for name in new.sweeps:
             for var in set(new[name].variables) - {k for k, v in store.VARIABLES.items() if v.since > 1}:
                 np.testing.assert_array_equal(old[name].read(var), new[name].read(var), err_msg=var)
@@ -409,12 +409,12 @@ def test_format_v1_file_classifies_identically(tmp_path):
 
 
 def test_newer_format_version_is_refused(tmp_path, fake_atlas):
-    newer = tmp_path / "v5.h5"
+    newer = tmp_path / "v6.h5"
     newer.write_bytes(fake_atlas[0].read_bytes())
     with h5py.File(newer, "r+") as f:
-        f.attrs["format_version"] = 5
-    with pytest.raises(store.AtlasError, match=r"format version 5 is not supported by this pendjax "
-                       r"\(reads versions 1 to 4\)"):
+        f.attrs["format_version"] = 6
+    with pytest.raises(store.AtlasError, match=r"format version 6 is not supported by this pendjax "
+                       r"\(reads versions 1 to 5\)"):
         store.open_atlas(newer)
 
 

@@ -53,7 +53,7 @@ def test_info_json_describes_the_atlas_as_lookup_sees_it(synthetic, capsys):
     info = json.loads(capsys.readouterr().out)
     lookup = Lookup.open(synthetic)
     assert info["schema"] == "pendjax-atlas-info/1" and info["file"] == str(synthetic)
-    assert info["format"] == "pendjax-atlas" and info["format_version"] == 4
+    assert info["format"] == "pendjax-atlas" and info["format_version"] == 5
     assert info["complete"] is True and info["conditions_written"] == info["conditions_total"]
     assert [s["name"] for s in info["sweeps"]] == list(lookup.groups)
     for s in info["sweeps"]:
@@ -79,9 +79,11 @@ def test_query_json_matches_lookup(synthetic, capsys):
     assert main(["atlas", "query", str(synthetic), "--beta-r", "0.05", "--r", "0.2", "--vx", "22",
                  "--json"]) == 0
     got = json.loads(capsys.readouterr().out)
-    label, margin = lookup.classify(0.05, 0.2, vx=22.0)
+    answer = lookup.classify(0.05, 0.2, vx=22.0)
+    label, margin = answer
+    assert answer.confident and 0 < answer.error < margin
     assert got == {"label": label.name, "code": int(label), "margin": margin,
-                   "margin_units": "rad/s", "sweep": "vx",
+                   "margin_units": "rad/s", "error": answer.error, "confident": True, "sweep": "vx",
                    "query": {"beta_r": 0.05, "r": 0.2, "vx": 22.0},
                    "condition": {"delta": 0.0, "vx": 22.0, "slip_f": 0.0, "slip_r": 0.0, "load_shift": 0.0},
                    "clipped": [], "nominal": []}

@@ -211,7 +211,7 @@ def test_a_csv_with_a_byte_order_mark_and_blanks_reads_as_without(files, tmp_pat
                      str(out), "--group", "vx"]) == 0
         results.append(out.read_text().splitlines())
     assert results[0] == results[1]
-    assert results[0][0] == ("beta_r,r,vx,label,margin,sweep,condition_delta,condition_vx,"
+    assert results[0][0] == ("beta_r,r,vx,label,margin,error,confident,sweep,condition_delta,condition_vx,"
                              "condition_slip_f,condition_slip_r,condition_load_shift,clipped,nominal")
     labels = [line.split(",")[3] for line in results[0][1:]]
     want = Lookup.open(files / "atlas.h5").classify([0.1, -0.2, 0.0, 0.0], [0.2, 0.5, np.nan, np.nan],

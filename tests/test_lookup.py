@@ -48,9 +48,9 @@ def test_the_single_query_path_runs_the_rule_of_the_array_paths(synthetic, monke
     sweep first answers, so the atlas is opened after the change)."""
     decide = rule._decide
 
-    def changed(xp, meta, fields, r):
-        label, margin, undecided = decide(xp, meta, fields, r)
-        return label, margin * 0.0 + 7.0, undecided
+    def changed(xp, meta, fields, r, error):
+        label, margin, *rest = decide(xp, meta, fields, r, error)
+        return label, margin * 0.0 + 7.0, *rest
 
     monkeypatch.setattr(rule, "_decide", changed)
     atlas = Lookup.open(synthetic)

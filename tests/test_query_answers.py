@@ -184,15 +184,15 @@ def test_cli_csv_keeps_other_columns_writes_lf_and_says_where(synthetic, tmp_pat
     data = result.read_bytes()
     assert b"\r" not in data
     lines = data.decode().split("\n")
-    assert lines[0] == ("time,beta_r,r,vx,note,label,margin,sweep,condition_delta,condition_vx,"
+    assert lines[0] == ("time,beta_r,r,vx,note,label,margin,error,confident,sweep,condition_delta,condition_vx,"
                         "condition_slip_f,condition_slip_r,condition_load_shift,clipped,nominal")
     rows = [line.split(",") for line in lines[1:] if line]
     assert [r[0] for r in rows] == ["0.00", "0.01", "0.02"] and lines[2].endswith(",vx,")
     assert '"b,c"' in lines[2]
     margin = expected_margin(0.1, 0.2, vx=22.0)
     assert rows[0][5] == "STABLE" and float(rows[0][6]) == pytest.approx(margin, abs=1e-12)
-    assert rows[0][7] == "vx" and float(rows[0][9]) == 22.0
-    assert rows[-1][5] == "INVALID" and rows[-1][9] == "nan"
+    assert rows[0][9] == "vx" and float(rows[0][11]) == 22.0
+    assert rows[-1][5] == "INVALID" and rows[-1][11] == "nan"
     assert main(["atlas", "query", str(synthetic), "--csv", str(samples), "--json",
                  "--group", "vx", "--out-of-range", "clip"]) == 0
     objects = [json.loads(line) for line in capsys.readouterr().out.splitlines()]

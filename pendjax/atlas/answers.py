@@ -1,6 +1,7 @@
 """The classifier's answers: `Classification` (label, margin) and `Assessment` (and the UNDECIDED
-share), with where each was computed (`answered`: the sweep, the condition used, the arguments
-clipped onto it, the axes taken at the nominal value) and readable reprs. Imports numpy only.
+share), each with the error bound of its margin (`error`, `confident`) and where it was computed
+(`answered`: the sweep, the condition used, the arguments clipped onto it, the axes taken at the
+nominal value), and readable reprs. Imports numpy only.
 """
 
 from __future__ import annotations
@@ -29,6 +30,16 @@ class _Answered:
     caller named the sweep) or by `_replace`."""
 
     _where = None  # (meta, beta_r, the condition arguments as evaluated, the nominal ones)
+    error = None
+    """The error bound of the margin, rad/s (≥ Δr; NaN where INVALID, UNDECIDED data aside, and
+    for every answer of an atlas older than format version 5, which stores no bound); None for
+    an answer rebuilt by JAX or `_replace`. See `pendjax.atlas.bound`."""
+    confident = None
+    """Per query, whether the label is established: decided (not UNDECIDED or INVALID) and
+    |margin| > `error` (for a label outside the stable intervals: beyond `error` of every
+    interval any bracketing node holds, and every such node agreeing on `exists`). False for
+    every answer of an atlas older than version 5. A query that is not confident still has its
+    best label: it is flagged, not hidden."""
 
     @property
     def sweep(self) -> str | None:
@@ -72,21 +83,25 @@ class _Answered:
         return text + (f"; clipped onto it: {', '.join(clipped)}" if clipped else "")
 
     def _where_text(self) -> str:
-        """"; sweep 'vx', clipped vx" (or "") for the repr."""
+        """"; error ±0.05 rad/s, confident; sweep 'vx', clipped vx" (or less) for the repr."""
+        text = _display.bound(self.error, self.confident)
         if self.sweep is None:
-            return ""
-        text = f"; sweep {self.sweep!r}"
+            return text
+        text += f"; sweep {self.sweep!r}"
         for name, names in (("clipped", self.clipped), ("nominal", self.nominal)):
             text += f", {name} {' '.join(names)}" if names else ""
         return text
 
 
-def answered(answer, where: tuple):
-    """`answer` (a `Classification` or `Assessment`) with where it was computed: `where` =
-    (sweep `meta`, the query's `beta_r`, its condition arguments as evaluated: a dict, None where
-    omitted, or a tuple in `CONDITION_NAMES` order for a scalar query; the axes of them taken at
-    the nominal value). Cheap (one attribute): `condition` and `moved` are worked out when read."""
+def answered(answer, where: tuple | None, error=None, confident=None):
+    """`answer` (a `Classification` or `Assessment`) with its margin's `error` bound (rad/s) and
+    `confident`, and where it was computed: `where` = (sweep `meta`, the query's `beta_r`, its
+    condition arguments as evaluated: a dict, None where omitted, or a tuple in
+    `CONDITION_NAMES` order for a scalar query; the axes of them taken at the nominal value), or
+    None (under a JAX transformation). Cheap (attributes): `condition` and `moved` are worked out
+    when read."""
     answer._where = where
+    answer.error, answer.confident = error, confident
     return answer
 
 
@@ -148,9 +163,10 @@ class _Labels(NamedTuple):
 class Classification(_Labels, _Answered):
     """`label` (int8 codes of `Label`; a `Label` for a scalar query) and `margin` (rad/s: the
     signed yaw-rate distance to the nearest edge of a stable interval at that β_r, > 0 inside;
-    −inf where no column is stable; NaN where UNDECIDED or INVALID); a tuple of those two. The
-    answers of `classify` also say where they were computed: `sweep`, `condition`, `clipped`
-    and `nominal` (see `_Answered`).
+    −inf where no column is stable; NaN where UNDECIDED or INVALID); a tuple of those two, so
+    `label, margin = answer` unpacks it. Attributes: `error` (the margin's error bound, rad/s)
+    and `confident` (the label is established; see `_Answered`). The answers of `classify` also
+    say where they were computed: `sweep`, `condition`, `clipped` and `nominal`.
 
     Its repr names the label and gives the margin's unit (`Classification(STABLE, margin +0.123
     rad/s; sweep 'vx')`; for arrays, the count of each label and the margins' range); `names()`
@@ -178,8 +194,8 @@ class _Assessed(NamedTuple):
 
 class Assessment(_Assessed, _Answered):
     """A `Classification` with `undecided`: the interpolated share (0..1) of the query's column
-    grid points left UNDECIDED in the atlas (NaN where INVALID); where it was computed, a
-    readable repr and `names()` as `Classification`'s."""
+    grid points left UNDECIDED in the atlas (NaN where INVALID); `error`, `confident`, where it
+    was computed, a readable repr and `names()` as `Classification`'s."""
 
     def names(self):
         """The label names, as `Classification.names`."""

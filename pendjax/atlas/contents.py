@@ -195,7 +195,8 @@ def sweep_dataset(sweep, decode: bool = True):
     `ds.squeeze()` drops those), a tied axis as a coordinate along its leader, `beta_r`, `r`,
     `slot`, `eig`, `interval`; every coordinate and variable with `units` and `long_name`. The
     variables are the file's but `done`/`critical_done` (`SKIPPED`), in the current format
-    version whatever the file's, plus `label`, the `Label` of every grid point; `decode` as in
+    version whatever the file's (`margin_error`, the classifier's error bound per node, NaN for
+    a file older than version 5), plus `label`, the `Label` of every grid point; `decode` as in
     `pendjax._xarray`.
     """
     xr = _xarray.require_xarray()
@@ -221,6 +222,11 @@ def sweep_dataset(sweep, decode: bool = True):
         else:
             extra = var.flag_attributes(slots) if var.flags is not None else {}
         variables[name] = xr.Variable(var.dimensions(dims), values, {**attrs, **extra})
+    if "margin_error" not in variables:  # a file older than version 5: no stored bound
+        var = store.VARIABLES["margin_error"]
+        variables["margin_error"] = xr.Variable(
+            var.dimensions(dims), np.full(sweep.shape + (sweep.axis("beta_r").size,), np.nan),
+            {"units": var.units, "long_name": var.long_name + "; NaN: not stored (format < 5)"})
     label, extra = _xarray.coded(_xarray.grid_labels(sweep.read("labels"), sweep.read("exists")),
                                  Label, decode)
     variables["label"] = xr.Variable((*dims, "beta_r", "r"), label,

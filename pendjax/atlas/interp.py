@@ -57,6 +57,12 @@ version 3 gives each column its envelope [r_lo, r_hi] as the one interval.
    returned with every answer (`Assessment`).
 6. `INVALID` (margin NaN) for a NaN input, and with `out_of_range="nan"` for a query outside the
    sweep's axes.
+7. `error` (rad/s) is the largest stored error bound (`margin_error`, `pendjax.atlas.bound`;
+   NaN in a file older than version 5) of the simplex's vertices, and `confident` says the label
+   is established: decided, and STABLE with r inside an interval that every vertex holds
+   (weight 1) by more than `error`, or another label with r farther than `error` from every
+   interval any vertex holds (weight > 0) and all vertices agreeing on `exists`. NaN error and
+   INVALID queries are never confident. docs/atlas-format.md §2.3 justifies the bound.
 
 At the atlas's own nodes every weight is exactly 0 or 1, so stored values are reproduced bit for
 bit. numpy, the scalar path and JAX run the same float64 operations in the same order (XLA's
@@ -177,7 +183,8 @@ def check_out_of_range(out_of_range: str) -> None:
 
 
 def evaluate(xp, meta: SweepMeta, data: Data, beta_r, r, cond: dict, out_of_range: str = "error"):
-    """(label, margin, undecided, ok) of queries in one sweep (see the module docstring).
+    """(label, margin, undecided, error, confident, ok) of queries in one sweep (see the module
+    docstring).
 
     `cond` maps condition axes to values (None or absent: omitted); all values broadcast. `ok` is
     false where a finite query lies outside the sweep's axes: with `out_of_range="error"` the

@@ -131,13 +131,16 @@ class Data(NamedTuple):
     bucket → cell table of `cell_guess` (None for a uniform axis or bisection); `rows` the node
     rows (see the
     module docstring), nodes in C order of (varying dims, β_r), in the layout of the namespace's
-    `blend`: an array (fields, nodes), field-major, as `load` gives it.
+    `blend`: an array (fields, nodes), field-major, as `load` gives it; `error` per node the
+    margin's error bound next to it (rad/s; `margin_error`, `pendjax.atlas.bound`), NaN in a
+    file older than version 5 (no stored bound).
     """
 
     axes: tuple
     beta_r: Any
     rows: Any
     cells: tuple
+    error: Any = None
 
 
 def load(sweep, nominal: dict | None = None) -> tuple[SweepMeta, Data]:
@@ -158,6 +161,8 @@ def load(sweep, nominal: dict | None = None) -> tuple[SweepMeta, Data]:
     undecided = np.asarray(sweep.read("n_undecided_column")).reshape(-1).astype(np.float64)
     held = np.minimum(count, lo.shape[1])
     undecided = np.where(count > held, float(r.size), undecided)  # unstored intervals: unknown
+    error = (np.asarray(sweep.read("margin_error"), np.float64).reshape(-1)
+             if "margin_error" in sweep.variables else np.full(undecided.shape, np.nan))
     columns = [np.repeat(exists, nb), undecided]
     for k in range(max(1, int(held.max(initial=0)))):
         valid = (k < held) & np.isfinite(lo[:, k]) & np.isfinite(hi[:, k])
@@ -171,5 +176,5 @@ def load(sweep, nominal: dict | None = None) -> tuple[SweepMeta, Data]:
                      steps=tuple(inv for inv, _ in guesses),
                      nominal=tuple({**cv.NOMINAL, **(nominal or {})}.items()))
     return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns),
-                      cells=tuple(table for _, table in guesses))
+                      cells=tuple(table for _, table in guesses), error=error)
 

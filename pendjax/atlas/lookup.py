@@ -118,9 +118,9 @@ class Lookup(contents.SweepContents):
         `Label` and a float for a query of Python scalars; with `sweep`, `condition`, `clipped`,
         `moved` and `nominal`, where it was computed (`pendjax.atlas.answers._Answered`).
         """
-        label, margin, _, where = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift),
-                                               group, out_of_range)
-        return answered(Classification(label, margin), where)
+        label, margin, _, error, confident, where = self._answer(
+            beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group, out_of_range)
+        return answered(Classification(label, margin), where, error, confident)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None, load_shift=None,
                group: str | None = None, out_of_range: str = "error") -> Assessment:
@@ -129,13 +129,14 @@ class Lookup(contents.SweepContents):
         **Returns:** `Assessment(label, margin, undecided)` (`undecided`: float64, NaN where
         INVALID; a float for a query of Python scalars).
         """
-        *answer, where = self._answer(beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group,
-                                      out_of_range)
-        return answered(Assessment(*answer), where)
+        *answer, error, confident, where = self._answer(
+            beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group, out_of_range)
+        return answered(Assessment(*answer), where, error, confident)
 
     def _answer(self, beta_r, r, values: tuple, group, out_of_range: str) -> tuple:
-        """(label, margin, undecided, where: the arguments of `answers.answered`) of queries with
-        the condition `values` in `CONDITION_NAMES` order (None: omitted)."""
+        """(label, margin, undecided, error, confident, where: the arguments of
+        `answers.answered`) of queries with the condition `values` in `CONDITION_NAMES` order
+        (None: omitted)."""
         if not _is_scalar(beta_r, r, values):
             cond = dict(zip(CONDITION_NAMES, values))
             interp.check_arguments(beta_r, r, cond)
@@ -145,10 +146,10 @@ class Lookup(contents.SweepContents):
             answer = _batched(meta, self._data[name], beta_r, r, cond, out_of_range)
             return (*answer, (meta, beta_r, cond, nominal))
         sweep, values, nominal = self._scalar_sweep_for(beta_r, r, values, group, out_of_range)
-        label, margin, undecided, ok = sweep.answer(beta_r, r, values, out_of_range)
+        *answer, ok = sweep.answer(beta_r, r, values, out_of_range)
         if not ok and out_of_range == "error":
             interp.check_inside(sweep.meta, False, beta_r, r, dict(zip(CONDITION_NAMES, values)))
-        return label, margin, undecided, (sweep.meta, beta_r, values, nominal)
+        return (*answer, (sweep.meta, beta_r, values, nominal))
 
     def sweep_for(self, beta_r, r, *, group: str | None = None, **cond) -> str:
         """The name of the sweep `classify` would answer these queries from (with
@@ -203,14 +204,15 @@ slower on the 5-axis sweep (its many short numpy calls contend for the GIL); set
 
 
 def _batched(meta, data, beta_r, r, cond: dict, out_of_range: str) -> tuple:
-    """(label, margin, undecided) of `evaluate` over a broadcast batch, `CHUNK` queries at a time
-    (on `THREADS` threads where there are several chunks)."""
+    """(label, margin, undecided, error, confident) of `evaluate` over a broadcast batch, `CHUNK`
+    queries at a time (on `THREADS` threads where there are several chunks)."""
     given = {k: np.asarray(v, np.float64) for k, v in cond.items() if v is not None}
     args = [np.asarray(beta_r, np.float64), np.asarray(r, np.float64), *given.values()]
     shape = np.broadcast_shapes(*(a.shape for a in args))
     flat = [np.broadcast_to(a, shape).reshape(-1) for a in args]
     size = flat[0].size
-    out = np.empty(size, np.int8), np.empty(size, np.float64), np.empty(size, np.float64)
+    out = (np.empty(size, np.int8), np.empty(size, np.float64), np.empty(size, np.float64),
+           np.empty(size, np.float64), np.empty(size, bool))
 
     def chunk(start: int) -> None:
         b, rr, *values = (a[start:start + CHUNK] for a in flat)

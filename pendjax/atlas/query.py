@@ -71,18 +71,22 @@ CHUNK = 2048
 about twice the throughput of one pass over 10^6 queries on XLA:CPU)."""
 
 _OK = 16
-"""The packed answer's imaginary part is the label code + `_OK` where the query is inside (codes
-lie in −8..7, so both come back exactly)."""
+"""The packed answer's imaginary part is the label code + `_OK` where the query is inside +
+`_CONFIDENT` where it is confident (codes lie in −8..7, so all three come back exactly)."""
+
+_CONFIDENT = 32
 
 
 @functools.partial(jax.jit, static_argnums=(0, 5, 6, 7))
 def _evaluate(meta, data, beta_r, r, cond, out_of_range, undecided: bool, checked: bool):
-    """(label int8, margin, undecided share or None, ok) of `interp.evaluate` over a batch.
+    """(label int8, margin, undecided share or None, error, confident, ok) of `interp.evaluate`
+    over a batch.
 
     Each pass returns ONE array per query: XLA:CPU fuses a one-output body into a single loop,
     while with several outputs it splits the gathers into dozens of loops (3x slower). So the
-    label (and the inside flag) ride exactly in the imaginary part of a complex margin, and the
-    undecided share, wanted by `assess` only, takes its own pass. `checked`: a runtime error
+    label (and the inside and confident flags) ride exactly in the imaginary part of a complex
+    margin, the error bound takes its own pass, and the undecided share, wanted by `assess`
+    only, another. `checked`: a runtime error
     (`equinox.error_if`) where a query lies outside, on the packed answer that every output
     comes from (the label alone, or the share alone, still raises).
     """
@@ -93,18 +97,21 @@ def _evaluate(meta, data, beta_r, r, cond, out_of_range, undecided: bool, checke
         return interp.evaluate(JNP, meta, data, b, rr, dict(zip(names, values)), out_of_range)
 
     def packed(*xs):
-        label, margin, _, ok = answer(*xs)
-        return jax.lax.complex(margin, jnp.asarray(label, margin.dtype) + _OK * ok)
+        label, margin, _, _, confident, ok = answer(*xs)
+        flags = _OK * ok + _CONFIDENT * confident
+        return jax.lax.complex(margin, jnp.asarray(label, margin.dtype) + flags)
 
     z = _chunked(packed, args)
-    ok = z.imag > _OK / 2
+    confident = z.imag > _CONFIDENT - _OK / 2
+    ok = z.imag - _CONFIDENT * confident > _OK / 2
     share = _chunked(lambda *xs: answer(*xs)[2], args) if undecided else None
+    error = _chunked(lambda *xs: answer(*xs)[3], args)
     if checked:
         message = f"query outside the axes of sweep {meta.name!r} (out_of_range='error')"
         z = eqx.error_if(z, jnp.logical_not(ok), message)
         share = None if share is None else eqx.error_if(share, jnp.logical_not(ok), message)
-    label = (z.imag - _OK * ok).astype(jnp.int8)
-    return label, z.real, share, ok
+    label = (z.imag - _CONFIDENT * confident - _OK * ok).astype(jnp.int8)
+    return label, z.real, share, error, confident, ok
 
 
 def _chunked(fn, args: list):
@@ -205,8 +212,9 @@ class Atlas(contents.SweepContents):
         `nominal`).
         """
         cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
-        label, margin, _, where = self._answer(beta_r, r, cond, group, out_of_range, False)
-        return _answered(Classification(label, margin), where)
+        label, margin, _, error, confident, where = self._answer(beta_r, r, cond, group,
+                                                                 out_of_range, False)
+        return answered(Classification(label, margin), where, error, confident)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None,
                load_shift=None, group: str | None = None,
@@ -216,12 +224,12 @@ class Atlas(contents.SweepContents):
         **Returns:** `Assessment(label, margin, undecided)` (`undecided`: NaN where INVALID).
         """
         cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
-        *answer, where = self._answer(beta_r, r, cond, group, out_of_range, True)
-        return _answered(Assessment(*answer), where)
+        *answer, error, confident, where = self._answer(beta_r, r, cond, group, out_of_range, True)
+        return answered(Assessment(*answer), where, error, confident)
 
     def _answer(self, beta_r, r, cond: dict, group, out_of_range: str, undecided: bool) -> tuple:
-        """(label, margin, undecided share or None, where: the arguments of `answers.answered`,
-        or None under a JAX transformation)."""
+        """(label, margin, undecided share or None, error, confident, where: the arguments of
+        `answers.answered`, or None under a JAX transformation)."""
         interp.check_arguments(beta_r, r, cond)
         metas = dict(zip(self._index, self.metas))
         traced = is_traced(beta_r, r, *cond.values())
@@ -236,29 +244,25 @@ class Atlas(contents.SweepContents):
         k = self._index[name]
         meta = self.metas[k]
         if traced or self._source is None or jax.config.read("jax_enable_x64"):
-            label, margin, share, ok = _evaluate(meta, self.data[k], beta_r, r, cond, out_of_range,
-                                                 undecided, traced and out_of_range == "error")
+            *answer, ok = _evaluate(meta, self.data[k], beta_r, r, cond, out_of_range, undecided,
+                                    traced and out_of_range == "error")
         else:
-            label, margin, share, ok = self._float64(k, beta_r, r, cond, out_of_range, undecided)
+            *answer, ok = self._float64(k, beta_r, r, cond, out_of_range, undecided)
         if traced:
-            return label, margin, share, None
+            return *answer, None
         if out_of_range == "error":
             interp.check_inside(meta, np.asarray(ok), np.asarray(beta_r), np.asarray(r),
                                 _as_numpy(cond))
-        return label, margin, share, (meta, beta_r, _as_numpy(cond), nominal)
+        return *answer, (meta, beta_r, _as_numpy(cond), nominal)
 
     def _float64(self, k: int, beta_r, r, cond: dict, out_of_range: str, undecided: bool):
         """`_evaluate` of sweep `k` in float64 without x64 (a scoped `jax.enable_x64` on the
-        file's values), the margin and share returned as float32."""
+        file's values), the margin, share and error returned as float32."""
         with jax.enable_x64(True):
             if k not in self._wide:
                 self._wide[k] = jax.tree.map(jnp.asarray, self._source[k])
-            label, margin, share, ok = _evaluate(self.metas[k], self._wide[k], beta_r, r, cond,
-                                                 out_of_range, undecided, False)
+            label, margin, share, error, confident, ok = _evaluate(
+                self.metas[k], self._wide[k], beta_r, r, cond, out_of_range, undecided, False)
             narrow = functools.partial(jnp.asarray, dtype=jnp.float32)
-            return label, narrow(margin), None if share is None else narrow(share), ok
-
-
-def _answered(answer, where):
-    """`answer` with where it was computed (`answers.answered`), unless traced (`where` None)."""
-    return answer if where is None else answered(answer, where)
+            return (label, narrow(margin), None if share is None else narrow(share),
+                    narrow(error), confident, ok)

@@ -262,10 +262,13 @@ def describe_json(atlas) -> dict:
 
 
 def query_json(label, margin, sweep: str | None = None, query: dict | None = None, *,
-               condition: dict | None = None, clipped=(), nominal=()) -> dict:
+               condition: dict | None = None, clipped=(), nominal=(), error=None,
+               confident=None) -> dict:
     """One `pendjax atlas query --json` answer: `label` (the `Label` name), `code` (its int8
     code), `margin` (rad/s; null where NaN or infinite: UNDECIDED, INVALID, or no stable column),
-    `margin_units`, and where given `sweep` (the sweep that answered), `query` (the inputs, SI
+    `margin_units`, where given `error` (the margin's error bound, rad/s; null where NaN: no
+    stored bound, or INVALID) and `confident` (whether the label is established, |margin| >
+    error: false marks a flagged answer), and where given `sweep` (the sweep that answered), `query` (the inputs, SI
     units), `condition` (each condition axis at the value the answer was computed at, SI; null
     where INVALID), `clipped` (the inputs moved onto the sweep with `--out-of-range clip`) and
     `nominal` (the omitted axes the sweep varies, taken at the atlas's nominal value)."""
@@ -274,6 +277,8 @@ def query_json(label, margin, sweep: str | None = None, query: dict | None = Non
     code = int(label)
     out = {"label": Label(code).name, "code": code, "margin": _number(margin),
            "margin_units": "rad/s"}
+    if confident is not None:
+        out["error"], out["confident"] = _number(error), bool(confident)
     if sweep is not None:
         out["sweep"] = sweep
     if query is not None:

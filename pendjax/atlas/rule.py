@@ -34,11 +34,11 @@ _STABLE, _UNSTABLE, _NONE, _UNDECIDED, _INVALID = (int(v) for v in (
 
 def classify(xp, meta: SweepMeta, data: Data, beta_r, r, xs: list, checks: list,
              outside_invalid: bool):
-    """(label codes, margin, undecided share, ok) of queries in sweep `meta` (steps 1–6 of
-    `pendjax.atlas.interp`): `xs` the values of its varying dims, `checks` the given fixed or tied
-    axes as `interp.resolve` gives them, all floats of the namespace. `ok` is false where a
-    finite query lies outside the sweep's axes; `outside_invalid` makes those queries INVALID
-    (`out_of_range="nan"`)."""
+    """(label codes, margin, undecided share, error, confident, ok) of queries in sweep `meta`
+    (steps 1–7 of `pendjax.atlas.interp`): `xs` the values of its varying dims, `checks` the
+    given fixed or tied axes as `interp.resolve` gives them, all floats of the namespace. `ok` is
+    false where a finite query lies outside the sweep's axes; `outside_invalid` makes those
+    queries INVALID (`out_of_range="nan"`)."""
     ok = inside(xp, meta, beta_r, r, xs, checks)
     index, ts = 0, []
     for a, axis, stride, inv, x, table in zip(meta.axes, data.axes, meta.strides, meta.steps, xs,
@@ -50,14 +50,19 @@ def classify(xp, meta: SweepMeta, data: Data, beta_r, r, xs: list, checks: list,
     ts.append(tb)
     offsets, weights = xp.simplex(ts, meta.node_strides)
     fields = xp.blend(data.rows, index + ib, offsets, weights, beta_r)
-    label, margin, undecided = _decide(xp, meta, fields, r)
+    error = xp.take(data.error, index + ib)  # the largest bound of the simplex's vertices
+    for offset in offsets[1:]:
+        error = xp.maximum(error, xp.take(data.error, index + ib + offset))
+    label, margin, undecided, confident = _decide(xp, meta, fields, r, error)
     bad = xp.logical_not(finite(xp, beta_r, r, xs, checks))
     if outside_invalid:
         bad = bad | xp.logical_not(ok)
     label = xp.where(bad, _INVALID, label)
     margin = xp.where(bad, xp.nan, margin)
     undecided = xp.where(bad, xp.nan, undecided)
-    return label, margin, undecided, ok | bad
+    error = xp.where(bad, xp.nan, error)
+    confident = confident & xp.logical_not(bad)
+    return label, margin, undecided, error, confident, ok | bad
 
 
 def finite(xp, beta_r, r, xs: list, checks: list):
@@ -99,14 +104,19 @@ def _interval(xp, fields: list, k: int, r):
     return weight, lo, hi, xp.minimum(r - lo, hi - r)
 
 
-def _decide(xp, meta: SweepMeta, fields: list, r):
-    """(label, margin, undecided share) from the interpolated fields (steps 3–5)."""
+def _decide(xp, meta: SweepMeta, fields: list, r, error):
+    """(label, margin, undecided share, confident) from the interpolated fields and the
+    query's `error` bound (steps 3–5 and 7)."""
     exist, count = fields[0], fields[1]
     weight0, lo0, top, m = _interval(xp, fields, 0, r)
     margin, split = xp.where(weight0 >= 0.5, m, -xp.inf), False
+    possible = xp.where(weight0 > 0.0, m, -xp.inf)
+    held = xp.where(weight0 >= 1.0 - CONTESTED, m, -xp.inf)
     for k in range(1, meta.intervals):
         weight, _, hi, m = _interval(xp, fields, k, r)
         margin = xp.maximum(margin, xp.where(weight >= 0.5, m, -xp.inf))
+        possible = xp.maximum(possible, xp.where(weight > 0.0, m, -xp.inf))
+        held = xp.maximum(held, xp.where(weight >= 1.0 - CONTESTED, m, -xp.inf))
         top = xp.maximum(top, xp.where(weight > 0.0, hi, -xp.inf))
         split = split | ((weight > CONTESTED) & (weight < weight0 - CONTESTED))
     contested = split & (r >= lo0) & (r <= top)
@@ -117,7 +127,12 @@ def _decide(xp, meta: SweepMeta, fields: list, r):
     undecided = exists & xp.logical_not(stable) & unknown
     label = xp.where(stable, _STABLE, xp.where(undecided, _UNDECIDED,
                                                xp.where(exists, _UNSTABLE, _NONE)))
-    return label, xp.where(undecided, xp.nan, margin), count / meta.n_r
+    agreed = (exist <= CONTESTED) | (exist >= 1.0 - CONTESTED)
+    outside = (possible < -error) & agreed  # beyond every interval any vertex holds, E agreed
+    inside = held > error  # inside an interval every vertex holds
+    confident = xp.logical_not(undecided) & ((stable & inside)
+                                             | (xp.logical_not(stable) & outside))
+    return label, xp.where(undecided, xp.nan, margin), count / meta.n_r, confident
 
 
 # -- the namespaces --------------------------------------------------------------------------------

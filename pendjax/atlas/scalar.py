@@ -35,7 +35,8 @@ class ScalarSweep:
     def __init__(self, meta: SweepMeta, data: Data):
         self.meta = meta
         self._data = Data(axes=meta.axes, beta_r=meta.beta_r, cells=(None,) * len(meta.axes),
-                          rows=[tuple(column) for column in data.rows.tolist()])
+                          rows=[tuple(column) for column in data.rows.tolist()],
+                          error=tuple(data.error.tolist()))
         self._programs: dict = {}
         self._lock = threading.Lock()
         nominal = dict(meta.nominal)
@@ -66,8 +67,8 @@ class ScalarSweep:
         return trace.function(out)
 
     def answer(self, beta_r, r, values: tuple, out_of_range: str) -> tuple:
-        """(label, margin, undecided share, ok) of one query, as `interp.evaluate` gives them
-        (the label a `Label`).
+        """(label, margin, undecided share, error, confident, ok) of one query, as
+        `interp.evaluate` gives them (the label a `Label`).
 
         `beta_r` (rad), `r` (rad/s), `values`: the five condition arguments in `CONDITION_NAMES`
         order (None: omitted); all given values are Python numbers (the caller checked). `ok` is
@@ -78,8 +79,8 @@ class ScalarSweep:
             interp.check_out_of_range(out_of_range)
         key = tuple(map(is_not, values, _OMITTED)), "nan" if out_of_range == "nan" else "keep"
         program = self._programs.get(key) or self._program(key)
-        label, margin, undecided, ok = program(beta_r, r, *values)
-        return _LABELS[label], margin, undecided, ok
+        label, *answer = program(beta_r, r, *values)
+        return _LABELS[label], *answer
 
     def fill(self, values: tuple) -> tuple[tuple, tuple[str, ...]]:
         """(`values` with each omitted axis that the sweep varies at its nominal value, those

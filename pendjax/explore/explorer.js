@@ -17,7 +17,8 @@ function pjx_margin(m) {
 }
 function pjx_pick(v, x, y) {
   // the readout of the shown grid point nearest (x, y): its map label and, where the map has
-  // one, the classifier's label and margin, all read from v.map's columns
+  // one, the classifier's label, margin, its error bound and whether it is confident, all read
+  // from v.map's columns
   const b = v.beta, r = v.r, nb = b.length, nr = r.length
   const i = Math.round((x - b[0]) / (b[1] - b[0])), j = Math.round((y - r[0]) / (r[1] - r[0]))
   if (!(i >= 0 && i < nb && j >= 0 && j < nr)) return
@@ -26,7 +27,9 @@ function pjx_pick(v, x, y) {
              (i * v.k) + ", " + (j * v.k) + "]: map " + v.display[code]
   if (d.c_label[0].length > 0) {
     const c = i * nr + j
-    text += "; classifier " + v.names[d.c_label[0][c]] + ", margin " + pjx_margin(d.c_margin[0][c]) + " rad/s"
+    text += "; classifier " + v.names[d.c_label[0][c]] + ", margin " + pjx_margin(d.c_margin[0][c]) +
+            " rad/s, error " + pjx_margin(d.c_error[0][c]).replace("+", "±") + " rad/s, " +
+            (d.c_confident[0][c] ? "confident" : "flagged")
   }
   v.readout.text = text
 }
@@ -41,7 +44,8 @@ function pjx_node(s, n) {
   // move; the live app: when the server puts a new node into its one-row store)
   const st = s.store.data
   s.view.map.data = {...s.view.map.data, image: [st.image[n]], state: [st.state[n]],
-                     c_label: [st.c_label[n]], c_margin: [st.c_margin[n]]}
+                     c_label: [st.c_label[n]], c_margin: [st.c_margin[n]],
+                     c_error: [st.c_error[n]], c_confident: [st.c_confident[n]]}
   s.env.data = {...s.env.data, r_lo: st.r_lo[n], r_hi: st.r_hi[n]}
   for (let q = 0; q < 3; q++)
     s.eqs[q].data = {x: st["eq_x_" + EQ_KINDS[q]][n], y: st["eq_y_" + EQ_KINDS[q]][n]}

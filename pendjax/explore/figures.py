@@ -130,7 +130,7 @@ def map_figure(beta_r, r, columns: dict, title: str, *, envelope_beta, k: int = 
         fig.line(**off, color="black", line_dash="dashed", legend_label="r_lo / r_hi")
         fig.legend.label_text_font_size = "9pt"
         fig.add_layout(fig.legend[0], "right")
-    readout = html_div("hover over or click the map for a grid point's label and margin",
+    readout = html_div("hover over or click the map for a grid point's label, margin and error",
                        width=width, css_classes=[css + "-readout"])
     view = dict(map=source, beta=[float(v) for v in beta_r], r=[float(v) for v in r], k=k,
                 readout=readout, display=[label.name for label in DISPLAY],

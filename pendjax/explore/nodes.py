@@ -34,7 +34,8 @@ MAX_NODE_CELLS = 128 * 128
 
 MAX_TOTAL_CELLS = 2 ** 21
 """Most shown grid points in one page, over all nodes of all sweeps (6 bytes each before gzip:
-display code, classifier label, float32 margin)."""
+display code, classifier label, float32 margin; and the margin's float32 error bound and the
+confident flag)."""
 
 DISPLAY = (Label.STABLE, Label.UNSTABLE_REGION_EXISTS, Label.NO_STABLE_REGION, Label.UNDECIDED)
 """Display code (index) → label: the values of the map image and of the digest."""
@@ -53,7 +54,7 @@ EQ_KEYS = {EquilibriumKind.STABLE: "stable", EquilibriumKind.SADDLE: "saddle",
            EquilibriumKind.UNSTABLE: "unstable"}
 """Equilibrium kind → the key of its columns ("eq_x_<key>", "eq_y_<key>")."""
 
-MAP_KEYS = ("image", "x", "y", "dw", "dh", "state", "c_label", "c_margin")
+MAP_KEYS = ("image", "x", "y", "dw", "dh", "state", "c_label", "c_margin", "c_error", "c_confident")
 """The columns of a node that the map's source holds (one row: the node shown)."""
 
 
@@ -113,20 +114,22 @@ def node_columns(state: dict, codes, beta_r, r, *, equilibria, r_lo, r_hi, area:
     points `beta_r`, `r` (rad, rad/s, uniform); `equilibria`: (β_r, r, kind) of the node's slots
     (rad, rad/s, `EquilibriumKind`; NaN slots and NONE left out); `r_lo`, `r_hi`: the envelope
     over the stored grid's β_r (rad/s); `area` (rad²/s); `counts` (stable, diverged, UNDECIDED
-    grid points); `delta_c`: (δ_c, δ_c(−)) in rad where stored; `classified`: (labels, margins)
-    of the classifier at the shown points (int8 `Label` codes and float32 rad/s, each
-    (nβ', nr')), or None (no classifier: the live app's map).
+    grid points); `delta_c`: (δ_c, δ_c(−)) in rad where stored; `classified`: (labels, margins,
+    errors, confident) of the classifier at the shown points (int8 `Label` codes, float32 rad/s,
+    float32 rad/s, 0/1; each (nβ', nr')), or None (no classifier: the live app's map).
 
     **Returns:** the `MAP_KEYS` (one value each), "eq_x_<kind>" / "eq_y_<kind>" (lists),
     "r_lo", "r_hi" (lists) and "readout" (HTML).
     """
     db, dr = beta_r[1] - beta_r[0], r[1] - r[0]
-    labels, margins = classified if classified is not None else (np.zeros(0), np.zeros(0))
+    labels, margins, errors, sure = classified if classified is not None else (np.zeros(0),) * 4
     out = {"image": np.ascontiguousarray(np.asarray(codes, np.uint8).T),
            "x": float(beta_r[0] - db / 2), "y": float(r[0] - dr / 2),
            "dw": float(db * len(beta_r)), "dh": float(dr * len(r)), "state": state,
            "c_label": np.asarray(labels, np.int8).ravel(),
-           "c_margin": np.asarray(margins, np.float32).ravel()}
+           "c_margin": np.asarray(margins, np.float32).ravel(),
+           "c_error": np.asarray(errors, np.float32).ravel(),
+           "c_confident": np.asarray(sure, np.uint8).ravel()}
     eq_beta_r, eq_r, eq_kind = (np.asarray(a) for a in equilibria)
     ok = np.isfinite(eq_beta_r) & np.isfinite(eq_r)
     for kind, key in EQ_KEYS.items():
@@ -233,10 +236,12 @@ class SweepNodes:
         return int(np.ravel_multi_index(idx, self.shape))
 
     def classified(self, n: int):
-        """(labels, margins) of `Lookup.classify` at the shown grid points of node `n`."""
+        """(labels, margins, errors, confident) of `Lookup.classify` at the shown grid points of
+        node `n`."""
         b, r = np.meshgrid(self.beta_r, self.r, indexing="ij")
-        label, margin = self._lookup.classify(b, r, group=self.name, **self.condition(n))
-        return np.asarray(label, np.int8), np.asarray(margin, np.float32)
+        answer = self._lookup.classify(b, r, group=self.name, **self.condition(n))
+        return (np.asarray(answer.label, np.int8), np.asarray(answer.margin, np.float32),
+                np.asarray(answer.error, np.float32), np.asarray(answer.confident, np.uint8))
 
     def state(self, n: int) -> dict:
         """The JSON-able description of node `n` (`window.pendjaxExplorer.state()`)."""

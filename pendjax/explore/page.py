@@ -130,7 +130,8 @@ def explorer_document(atlas_path, *, sweep: str | None = None,
     intro = html_div(f"<h2>pendjax atlas explorer</h2><p><code>{html.escape(path.name)}</code>: "
                      f"{html.escape(title)}. Move a slider to step through the stored conditions; "
                      "hover over or click the map for the label and signed margin (rad/s, &gt; 0 "
-                     "inside the stable region) of a grid point, as <code>pendjax atlas "
+                     "inside the stable region) of a grid point, with the margin's error bound "
+                     "and whether the label is confident or flagged, as <code>pendjax atlas "
                      "query</code> gives them. Colours: green stable ○, red unstable with a stable "
                      "region ★, blue no stable region △, grey undecided; dashed: r_lo / r_hi.</p>",
                      width=900, css_classes=["pendjax-intro"])

@@ -18,7 +18,7 @@ from ...conventions import NO_SLOT, EquilibriumKind, Outcome
 from .. import provenance
 
 FORMAT = "pendjax-atlas"
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 """Root attributes `format` and `format_version`: readers refuse other names and newer versions.
 Version 2 marks an empty slot (`eq_kind`) and no primary equilibrium (`primary`) with `NO_SLOT`
 (−4); version 1 marked both with −1 (`V1_NO_SLOT`). Version 3 adds the stable intervals of each
@@ -26,7 +26,9 @@ column (`interval_lo`, `interval_hi`, `n_intervals`), its UNDECIDED count (`n_un
 Fletcher-32 checksums on every dataset and the CF and provenance attributes; `SweepData.read`
 derives the new variables of an older file (`SweepData._derived`). Version 4 adds a checksum of
 the attributes of every object (`integrity.ATTRIBUTES_SHA256`) and why each δ_c is NaN
-(`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason)."""
+(`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason). Version 5
+adds the error bound of the classifier's margin at each node (`margin_error`, written when the
+build finishes, `pendjax.atlas.bound`; not derivable: an older file's answers have no bound)."""
 
 LIBVER = ("v110", "v110")
 """HDF5 object formats of the files written (HDF5 ≥ 1.10 reads them): their object headers and
@@ -174,10 +176,16 @@ VARIABLES: Mapping[str, Var] = {
     "delta_c_neg_reason": Var("reduced", "i1", Outcome.NOT_COMPUTED, "1",
                               f"how the continuation towards delta_c(-) < 0 ended: {_REASONS}",
                               "critical", flags=_REASON_FLAGS, since=4),
+    "margin_error": Var("cond+beta_r", "f", np.nan, cv.R.units,
+                        "error bound of the classifier's margin next to each node: the r "
+                        "resolution plus the leave-one-out interpolation error of the interval "
+                        "edges (pendjax.atlas.bound)", "finish", since=5),
     "critical_done": Var("reduced", "i1", 0, "1", "1 where delta_c has been written", "critical",
                          flags=_MASK),
 }
-"""Every variable of a sweep group; `done`/`critical_done` are the resume masks of the two jobs."""
+"""Every variable of a sweep group; `done`/`critical_done` are the resume masks of the two jobs;
+`margin_error` (job "finish") is computed from the others when every job is done
+(`AtlasWriter.finish`)."""
 
 JOBS = {"region": "done", "critical": "critical_done"}
 """Job name → its done mask. A job writes the variables whose `Var.job` is its name."""

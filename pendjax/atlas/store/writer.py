@@ -17,7 +17,7 @@ from collections.abc import Mapping
 import h5py
 import numpy as np
 
-from .. import provenance
+from .. import bound, provenance
 from ..errors import AtlasError
 from . import integrity, points
 from .files import Closing, h5open, h5read, h5write, temporary_path
@@ -213,11 +213,16 @@ class AtlasWriter(Closing):
         points.passed("chunk")
 
     def finish(self, final) -> pathlib.Path:
-        """Check that every job is done, mark the file complete and rename it to `final`."""
+        """Check that every job is done, write each sweep's `margin_error` (from its stored
+        intervals: the same values however the build was interrupted), mark the file complete
+        and rename it to `final`."""
         with h5write(self.part) as f:
             done, total = count_done(f)
             if done < total:
                 raise AtlasError(f"{self.part}: cannot finish, {done} of {total} conditions written")
+            for g in f.values():
+                _write_margin_error(g)
+            f.flush()
             f.attrs["completed"] = _now()
             f.attrs["complete"] = np.int8(1)
             points.passed("complete")
@@ -236,6 +241,16 @@ class AtlasWriter(Closing):
         if self._owned:
             self._lock.close()
         self._lock = None
+
+
+def _write_margin_error(g: h5py.Group) -> None:
+    """Store `bound.node_error` of a sweep group's stable intervals as its `margin_error`."""
+    dims = as_text(g.attrs["dims"]).split()
+    r = g["r"][...]
+    error = bound.node_error(g["interval_lo"][...], g["interval_hi"][...],
+                             [g[d][...] for d in (*dims, "beta_r")],
+                             float((r[-1] - r[0]) / (r.size - 1)))
+    g["margin_error"][...] = error.astype(g["margin_error"].dtype)
 
 
 def hyperslab_runs(idx: tuple[np.ndarray, ...]) -> list[tuple[tuple, slice]]:
