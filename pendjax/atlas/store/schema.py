@@ -30,10 +30,12 @@ derives the new variables of an older file (`SweepData._derived`). Version 4 add
 the attributes of every object (`integrity.ATTRIBUTES_SHA256`) and why each δ_c is NaN
 (`delta_c_reason`, `delta_c_neg_reason`; not derivable: an older file has no reason). Version 5
 adds where the window clips each condition's stable set (`edge_points`, `edge_fraction` along the
-`side` index axis, `pendjax.clipping`), and the LIMIT_CYCLE code of `labels` with its counts
+`side` index axis, `pendjax.clipping`), the LIMIT_CYCLE code of `labels` with its counts
 (`n_limit_cycle`, `n_limit_cycle_column`) and per-column r-run (`limit_cycle_lo`,
-`limit_cycle_hi`); an older file derives both from its labels, which hold no LIMIT_CYCLE (it was
-built without cycle detection)."""
+`limit_cycle_hi`), both derived from the labels for an older file (which hold no LIMIT_CYCLE: it
+was built without cycle detection), and the error bound of the classifier's margin at each node
+(`margin_error`, written when the build finishes, `pendjax.atlas.bound`; not derivable: an older
+file's answers have no bound)."""
 
 LIBVER = ("v110", "v110")
 """HDF5 object formats of the files written (HDF5 ≥ 1.10 reads them): their object headers and
@@ -216,10 +218,16 @@ VARIABLES: Mapping[str, Var] = {
     "delta_c_neg_reason": Var("reduced", "i1", Outcome.NOT_COMPUTED, "1",
                               f"how the continuation towards delta_c(-) < 0 ended: {_REASONS}",
                               "critical", flags=_REASON_FLAGS, since=4),
+    "margin_error": Var("cond+beta_r", "f", np.nan, cv.R.units,
+                        "error bound of the classifier's margin next to each node: the r "
+                        "resolution plus the leave-one-out interpolation error of the interval "
+                        "edges (pendjax.atlas.bound)", "finish", since=5),
     "critical_done": Var("reduced", "i1", 0, "1", "1 where delta_c has been written", "critical",
                          flags=_MASK),
 }
-"""Every variable of a sweep group; `done`/`critical_done` are the resume masks of the two jobs."""
+"""Every variable of a sweep group; `done`/`critical_done` are the resume masks of the two jobs;
+`margin_error` (job "finish") is computed from the others when every job is done
+(`AtlasWriter.finish`)."""
 
 JOBS = {"region": "done", "critical": "critical_done"}
 """Job name → its done mask. A job writes the variables whose `Var.job` is its name."""
