@@ -37,13 +37,13 @@ DRIVER = r"""
 #include "pjx_atlas.h"
 
 /* answer: stdin = records of 9 doubles (sweep, mode, beta_r, r, the 5 condition values),
- * stdout = records of 5 doubles (status, label, margin, undecided share, sweep).
+ * stdout = records of 7 doubles (status, label, margin, undecided share, sweep, error, confident).
  * bench REPEAT: stdin as above (at most 2^20 records); prints the number of queries, the best
  * over REPEAT passes of the mean CPU seconds per query in a loop over all, the median seconds
  * (monotonic clock) of one call timed alone (up to 2^16 calls; the clock's own cost included),
  * that cost (the least of 2^16 empty timings) and a checksum of the labels. */
 #define CHUNK 4096
-static double in[CHUNK][9], out[CHUNK][5];
+static double in[CHUNK][9], out[CHUNK][7];
 
 static double now(clockid_t clock)
 {
@@ -101,6 +101,8 @@ int main(int argc, char **argv)
             out[k][2] = a.margin;
             out[k][3] = a.undecided;
             out[k][4] = a.sweep;
+            out[k][5] = a.error;
+            out[k][6] = a.confident;
         }
         fwrite(out, sizeof out[0], n, stdout);
     }
@@ -138,9 +140,10 @@ def answer(exe, sweep: int, mode: str, q: dict) -> dict:
     """The C answers of queries `q` in sweep number `sweep` (`AUTO`: chosen) with `mode`."""
     data = records(sweep, mode, q).tobytes()
     out = subprocess.run([str(exe)], input=data, capture_output=True, check=True).stdout
-    a = np.frombuffer(out, np.float64).reshape(-1, 5)
+    a = np.frombuffer(out, np.float64).reshape(-1, 7)
     return {"status": a[:, 0].astype(int), "label": a[:, 1].astype(int), "margin": a[:, 2],
-            "undecided": a[:, 3], "sweep": a[:, 4].astype(int)}
+            "undecided": a[:, 3], "sweep": a[:, 4].astype(int),
+            "error": a[:, 5], "confident": a[:, 6].astype(int)}
 
 
 def bench(exe, sweep: int, mode: str, q: dict, repeat: int = 3) -> dict:
@@ -187,12 +190,13 @@ def queries(meta, n: int, rng, widen: float = 0.25) -> dict:
 
 def expected(lookup, name: str | None, mode: str, q: dict) -> dict:
     """`Lookup.assess` of queries `q` one at a time (the scalar path) in sweep `name` (None:
-    chosen), as the C interface gives them: status, label, margin, undecided, sweep number. Where
+    chosen), as the C interface gives them: status, label, margin, undecided, sweep number, error,
+    confident. Where
     no sweep holds a query and the sweep is chosen, C answers NO_SWEEP (Lookup raises with "error"
     and clips onto the sweep moving the fewest arguments otherwise)."""
     names = list(lookup.metas)
     auto = name is None and len(names) > 1
-    out = {k: [] for k in ("status", "label", "margin", "undecided", "sweep")}
+    out = {k: [] for k in ("status", "label", "margin", "undecided", "sweep", "error", "confident")}
     for k in range(q["beta_r"].size):
         args = (float(q["beta_r"][k]), float(q["r"][k]))
         cond = {c: float(q[c][k]) for c in CONDITION_NAMES}
@@ -200,10 +204,11 @@ def expected(lookup, name: str | None, mode: str, q: dict) -> dict:
             if auto:  # raises where no sweep holds the query
                 lookup.assess(*args, out_of_range="error", **cond)
             a = lookup.assess(*args, group=name, out_of_range=mode, **cond)
-            row = (STATUS["OK"], int(a.label), a.margin, a.undecided, names.index(a.sweep))
+            row = (STATUS["OK"], int(a.label), a.margin, a.undecided, names.index(a.sweep), a.error,
+                   int(a.confident))
         except OutOfRange:
             row = (STATUS["NO_SWEEP" if auto else "OUT_OF_RANGE"], int(Label.INVALID), np.nan,
-                   np.nan, -1)
+                   np.nan, -1, np.nan, 0)
         for key, value in zip(out, row):
             out[key].append(value)
     return {k: np.asarray(v) for k, v in out.items()}
@@ -217,7 +222,8 @@ def expected_batch(lookup, name: str, mode: str, q: dict) -> dict:
                           **{c: q[c] for c in CONDITION_NAMES})
     n = q["beta_r"].size
     return {"status": np.zeros(n, int), "label": a.label.astype(int), "margin": a.margin,
-            "undecided": a.undecided, "sweep": np.full(n, list(lookup.metas).index(name))}
+            "undecided": a.undecided, "sweep": np.full(n, list(lookup.metas).index(name)),
+            "error": a.error, "confident": np.asarray(a.confident).astype(int)}
 
 
 def mismatches(c: dict, ref: dict, rtol: float = 1e-12) -> dict:
@@ -230,8 +236,9 @@ def mismatches(c: dict, ref: dict, rtol: float = 1e-12) -> dict:
             near = np.abs(a - b) <= rtol * np.maximum(np.abs(a), np.abs(b))
         return same | (np.isfinite(a) & np.isfinite(b) & near)
 
-    out = {k: int(np.count_nonzero(c[k] != ref[k])) for k in ("status", "label", "sweep")}
-    out.update({k: int(np.count_nonzero(~close(c[k], ref[k]))) for k in ("margin", "undecided")})
+    out = {k: int(np.count_nonzero(c[k] != ref[k])) for k in ("status", "label", "sweep", "confident")}
+    out.update({k: int(np.count_nonzero(~close(c[k], ref[k])))
+                for k in ("margin", "undecided", "error")})
     same = (c["margin"] == ref["margin"]) | (np.isnan(c["margin"]) & np.isnan(ref["margin"]))
     out["bitwise"] = int(np.count_nonzero(~same))
     return out

@@ -45,7 +45,7 @@ def check(atlas, folder, n: int, seed: int, optimise=("-O0", "-O2")) -> None:
             statuses |= set(ref["status"]) | set(auto["status"])
             for exe in exes:
                 assert ce.mismatches(ce.answer(exe, k, mode, q), ref) == dict.fromkeys(
-                    ("status", "label", "sweep", "margin", "undecided", "bitwise"), 0), (exe, name,
+                    ("status", "label", "sweep", "confident", "margin", "undecided", "error", "bitwise"), 0), (exe, name,
                                                                                          mode)
                 assert ce.mismatches(ce.answer(exe, ce.AUTO, mode, q), auto)["label"] == 0
         assert {ce.STATUS["OK"], ce.STATUS["OUT_OF_RANGE"]} <= statuses  # inside and outside

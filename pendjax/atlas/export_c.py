@@ -221,7 +221,8 @@ class _Translation:
 
 def _record(sweep: scalar.ScalarSweep, what: str, outputs: int):
     """The record of `sweep`'s rule with every condition argument given, checked to return
-    `outputs` values (the C interface's: label, margin, undecided share, inside; or covers)."""
+    `outputs` values (the C interface's: label, margin, undecided share, error bound, confident,
+    inside; or covers)."""
     trace = sweep.record((True,) * len(CONDITION_NAMES), what)
     if len(trace.outputs) != outputs:
         raise ExportError(f"the recorded classifier rule ({what!r}) returns {len(trace.outputs)} "
@@ -264,7 +265,7 @@ def emit(sweeps: dict[str, tuple[SweepMeta, Data]], provenance: dict,
     tables, functions = _Tables(p), []
     for k, (meta, data) in enumerate(sweeps.values()):
         sweep = scalar.ScalarSweep(meta, data)
-        for what, count in (("keep", 4), ("nan", 4), ("covers", 1)):
+        for what, count in (("keep", 6), ("nan", 6), ("covers", 1)):
             functions.append(_Translation(_record(sweep, what, count), tables, k, p)
                              .function(f"{p}_s{k}_{what}"))
     order = sorted(range(len(names)), key=lambda k: len(sweeps[names[k]][0].varying))
@@ -319,6 +320,8 @@ typedef struct {p}_answer {{
     int label;          /* a {p}_label */
     double margin;      /* rad/s: > 0 inside a stable interval, -INFINITY none, NaN UNDECIDED/INVALID */
     double undecided;   /* share (0..1) of the column's grid points left UNDECIDED; NaN where INVALID */
+    double error;       /* rad/s: the atlas's bound on |margin error| at the query; NaN: none stored */
+    int confident;      /* 1: decided and |margin| > error (Lookup's `confident`), else 0 (flagged) */
     int sweep;          /* the sweep that answered; -1 where none did */
 }} {p}_answer;
 
@@ -378,11 +381,13 @@ int {p}_classify(int sweep, double beta_r, double r, const double condition[{P}_
                  int mode, {p}_answer *answer)
 {{
     const double *c = condition;
-    double out[4];
+    double out[6];
     int k;
     answer->label = {P}_LABEL_INVALID;
     answer->margin = NAN;
     answer->undecided = NAN;
+    answer->error = NAN;
+    answer->confident = 0;
     answer->sweep = -1;
     if (mode < {P}_MODE_ERROR || mode > {P}_MODE_NAN || sweep < {P}_SWEEP_AUTO || sweep >= {P}_N_SWEEPS)
         return {P}_BAD_ARGUMENT;
@@ -396,11 +401,13 @@ int {p}_classify(int sweep, double beta_r, double r, const double condition[{P}_
     if (sweep == {P}_SWEEP_AUTO)
         return {P}_NO_SWEEP;
     {p}_programs[sweep][mode == {P}_MODE_NAN](beta_r, r, c[0], c[1], c[2], c[3], c[4], out);
-    if (mode == {P}_MODE_ERROR && out[3] == 0.0)
+    if (mode == {P}_MODE_ERROR && out[5] == 0.0)
         return {P}_OUT_OF_RANGE;
     answer->label = (int)out[0];
     answer->margin = out[1];
     answer->undecided = out[2];
+    answer->error = out[3];
+    answer->confident = out[4] != 0.0;
     answer->sweep = sweep;
     return {P}_OK;
 }}
