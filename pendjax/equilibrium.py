@@ -90,15 +90,20 @@ class Equilibrium(NamedTuple):
                 f"r = {_display.clean(self.r):+.4g} rad/s, λ = {lam} 1/s")
 
 
-def _bisect(g, a, b, ga, iters):
+def _bisect(g, a, b, ga, band, iters):
     """Bisection for a sign change of the scalar g on [a, b] (vectorised over brackets), `ga` =
-    g(a) (the caller's samples: g is traced once, in the loop body)."""
+    g(a) (the caller's samples: g is traced once, in the loop body). Values within `band` of 0
+    count as 0, as in the caller's scan, so the edge of an interval where g vanishes to rounding
+    is found where g leaves the band, not where its rounding noise changes sign."""
+
+    def sign(x):
+        return jnp.where(jnp.abs(x) <= band, 0.0, jnp.sign(x))
 
     def step(_, ab):
         a, b, ga = ab
         m = 0.5 * (a + b)
         gm = g(m)
-        left = jnp.sign(gm) == jnp.sign(ga)
+        left = sign(gm) == sign(ga)
         return jnp.where(left, m, a), jnp.where(left, b, m), jnp.where(left, gm, ga)
 
     a, b, _ = jax.lax.fori_loop(0, iters, step, (a, b, ga))
@@ -131,7 +136,7 @@ def equilibria_and_jacobians(model: AbstractModel, cond: Condition,
     change = sgn[:-1] != sgn[1:]
     idx = jnp.argsort(jnp.where(change, jnp.arange(scan - 1), scan))[:max_points]
     has = change[idx]
-    beta = _bisect(g, bs[idx], bs[idx + 1], gs[idx], options.iters)
+    beta = _bisect(g, bs[idx], bs[idx + 1], gs[idx], band, options.iters)
     curve = model.equilibrium_curve(beta, cond)
     step = bs[1] - bs[0]
 

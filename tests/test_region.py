@@ -87,7 +87,8 @@ def test_counts_partition_the_grid_and_undecided_are_counted_with_reasons():
     assert np.all(counts.sum(-1) == GRID64.size)
     assert np.all(counts[:, 2] == (labels == pj.UNDECIDED).sum((-2, -1)))
     assert np.all(counts[:, 2] > 0.3 * GRID64.size)        # a 0.2 s horizon decides few points
-    assert pj.region.COUNT_ORDER == ("stable", "diverged", "undecided")
+    assert np.all(counts[:, 3] == (labels == pj.LIMIT_CYCLE).sum((-2, -1)))
+    assert pj.region.COUNT_ORDER == ("stable", "diverged", "undecided", "limit_cycle")
     # every undecided point has one reason (tests/test_undecided.py checks which)
     assert np.all(np.asarray(region.stats.reasons).sum(-1) == counts[:, 2])
 
