@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from .. import conventions as cv
+from ..atlas import clipped
 from ..atlas.lookup import Lookup
 from ..atlas.store import SweepData
 from ..clipping import clipping_text
@@ -227,7 +228,7 @@ class SweepNodes:
         self.codes = display_codes(flat("labels", self.grid_shape)[:, ::k, ::k], self.exists)
         self.r_lo, self.r_hi = flat("r_lo", (self.grid_shape[0],)), flat("r_hi", (self.grid_shape[0],))
         self.area = flat("area", ())
-        self.window = tuple((float(a[0]), float(a[-1])) for a in (self.beta_r_full, sweep.axis("r")))
+        self.window = clipped.window(sweep)
         self.edges = (flat("edge_points", (4,)), flat("edge_fraction", (4,)))
         self.counts = np.stack([flat(f"n_{c}", ()) for c in ("stable", "diverged", "undecided",
                                                                     "limit_cycle")], -1)
