@@ -215,6 +215,9 @@ def add_plot(sub) -> None:
                    help="curves (default), two colour maps, or the paper's two 3-D surfaces")
     p.add_argument("--dpi", type=_count(1), default=150,
                    help="resolution of PNG files (default 150)")
+    p.add_argument("--sensitivity", action="store_true",
+                   help="draw the map of d r_hi / d p of each parameter of a sweep with "
+                   "sensitivity datasets instead (FILE-STEM_SWEEP_d_r_hi.png)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_plot)
 
@@ -229,7 +232,8 @@ def run_plot(args) -> int:
         _output(args.output, "-o", args.file)
     try:
         written = plot_atlas(args.file, args.sweep, output=args.output, fmt=args.format,
-                             style=args.style, dpi=args.dpi, progress=not args.quiet)
+                             style=args.style, dpi=args.dpi, progress=not args.quiet,
+                             sensitivity=args.sensitivity)
     except ValueError as err:
         print(f"pendjax: error: {err}", file=sys.stderr)
         return EXIT_USAGE

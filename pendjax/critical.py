@@ -249,6 +249,17 @@ def _fold_system(model, cond):
     return H
 
 
+def fold_delta(model, cond: Condition, fold) -> jax.Array:
+    """δ_c at a known fold `fold` = (β_r, r, δ_c) of (model, cond), with its gradient.
+
+    The value is `fold[2]` (up to the solver tolerance); the gradient with respect to the model and
+    the condition is that of the implicit function theorem applied to the fold system
+    (f = 0, det ∂f/∂x = 0) at `fold`, the same as `critical_steering` gives, but without tracing
+    the continuation: a small function that compiles in seconds. `fold` is held constant.
+    """
+    return implicit_root(_fold_system(model, cond), jax.lax.stop_gradient(fold))[2]
+
+
 def critical_steering_one(model: AbstractModel, cond: Condition,
                           options: ContinuationOptions) -> CriticalSteering:
     """δ_c of one condition on `options.side` (the kernel of `critical_steering_info`)."""

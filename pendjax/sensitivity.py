@@ -24,9 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._batch import cast_floats
-from ._linalg import implicit_root
 from .conventions import ContinuationEvent, EquilibriumKind
-from .critical import _fold_system, critical_steering_info, critical_steering_one
+from .critical import critical_steering_info, critical_steering_one, fold_delta
 from .equilibrium import equilibria_one
 from .grid import StateGrid
 from .parampath import path_name
@@ -172,17 +171,6 @@ def format_table(sens: Sensitivity, *, top: int | None = None, unit: str = "") -
 
 
 # -- ready-made quantities ---------------------------------------------------------------------------
-
-
-def fold_delta(model, cond: Condition, fold) -> jax.Array:
-    """δ_c at a known fold `fold` = (β_r, r, δ_c) of (model, cond), with its gradient.
-
-    The value is `fold[2]` (up to the solver tolerance); the gradient with respect to the model and
-    the condition is that of the implicit function theorem applied to the fold system
-    (f = 0, det ∂f/∂x = 0) at `fold`, the same as `critical_steering` gives, but without tracing
-    the continuation: a small function that compiles in seconds. `fold` is held constant.
-    """
-    return implicit_root(_fold_system(model, cond), jax.lax.stop_gradient(fold))[2]
 
 
 class FoldDelta(AbstractQuantity):

@@ -10,7 +10,7 @@ import numpy as np
 
 from pendjax.atlas import build as atlas_build
 from pendjax.atlas import store
-from pendjax.atlas.spec import load_spec
+from pendjax.atlas.spec import load_spec, parse_spec
 from pendjax.atlas.store import integrity
 from pendjax.conventions import NO_SLOT, ContinuationEvent, EquilibriumKind
 from helpers import ROOT
@@ -146,3 +146,41 @@ def edit(path, dataset: str, fn) -> None:
     """Rewrite the values of `dataset` in place (HDF5 recomputes its checksum)."""
     with h5py.File(path, "r+") as f:
         f[dataset][...] = fn(f[dataset][...])
+
+
+def fake_sensitivity(task, spec, rng, parameters: int):
+    """Random sensitivity datasets (d_, e_) of one chunk of `spec` with `parameters` parameters:
+    the region job's area, r_lo, r_hi or the δ_c job's two δ_c, NaN in β_r column 0."""
+    nb, n = spec.grid.beta_r[2], task.size
+    out = {}
+    for name, (dims, _, job, _) in store.SURFACES.items():
+        if job != task.job:
+            continue
+        shape = (n, nb, parameters) if "beta_r" in dims else (n, parameters)
+        for prefix in ("d_", "e_"):
+            data = rng.normal(size=shape)
+            if "beta_r" in dims:
+                data[:, 0] = np.nan
+            out[prefix + name] = data
+    return out
+
+
+def write_fake_sensitivity(path, text):
+    """A synthetic atlas of the spec `text` (with sensitivity datasets) at `path`: `fake` and
+    `fake_sensitivity` arrays; returns {(sweep, job): {var: full array}}."""
+    spec = parse_spec(text)
+    part = atlas_build.part_path(path)
+    rng = np.random.default_rng(1)
+    expected = {}
+    with store.AtlasWriter.create(part, atlas_build.layouts(spec, SLOTS), spec_text=spec.text,
+                                  spec_sha256=spec.sha256, intervals=INTERVALS,
+                                  model=spec.model()) as writer:
+        for task in atlas_build.chunk_tasks(spec):
+            sweep = spec.sweep(task.sweep)
+            arrays = {**fake(task, spec, rng),
+                      **fake_sensitivity(task, spec, rng, len(sweep.sensitivity))}
+            writer.write(task.sweep, task.job, task.index[: task.size], arrays)
+            for k, v in arrays.items():
+                expected.setdefault((task.sweep, task.job), {}).setdefault(k, []).append(v)
+        writer.finish(path)
+    return {key: {k: np.concatenate(v) for k, v in d.items()} for key, d in expected.items()}

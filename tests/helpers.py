@@ -311,3 +311,46 @@ def check_rectangle(xs, ys, lim):
         assert len(match) == 1, ((x, y), corners)
         corners.remove(match[0])
     assert not corners
+
+
+REAR_MU = "rear.mu"
+"""The rear tire's friction coefficient as a parameter path (`pendjax.parampath`); the issue
+spells it "tires.rear.mu", the spelling this constant takes once parampath does."""
+LF = "vehicle.lf"
+"""The distance from the centre of gravity to the front axle as a parameter path."""
+
+
+def sensitivity_spec(mu: float = 0.9, lf: float = 1.3, vx="[15.0, 25.0]",
+                     parameters=(REAR_MU, LF), method: str = "both") -> str:
+    """A small spec (24 × 24 grid, chunks of one condition, δ_c on) of tiny.toml's car with its
+    rear tire's μ = `mu` and l_f = `lf`, method `method`, and one sweep `v` over `vx` with the
+    sensitivity datasets of `parameters` (none: a plain sweep)."""
+    sens = ("" if not parameters else "[sweep.v.sensitivity]\nparameters = ["
+            + ", ".join(f'"{p}"' for p in parameters) + "]\n")
+    return f"""[vehicle]
+m = 2000.0
+Iz = 3500.0
+lf = {lf!r}
+lr = 1.5
+h = 0.6
+[tires.front]
+model = "magic"
+B = 10.0
+C = 1.9
+E = 0.97
+mu = 1.0
+[tires.rear]
+model = "magic"
+B = 10.0
+C = 1.9
+E = 0.97
+mu = {mu!r}
+[grid]
+beta_r = {{ start = -0.5, stop = 0.5, num = 24 }}
+r = {{ start = -1.5, stop = 1.5, num = 24 }}
+[numerics]
+method = "{method}"
+chunk = 1
+[sweep.v]
+vx = {vx}
+{sens}"""

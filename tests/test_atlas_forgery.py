@@ -78,9 +78,9 @@ def open_quietly(path, **kwargs) -> None:
 
 def test_the_good_file_reads_with_its_attributes_checked(good, capsys):
     with store.open_atlas(good) as atlas:
-        assert atlas.complete and atlas.format_version == 6 and atlas.attributes_checked
+        assert atlas.complete and atlas.format_version == store.FORMAT_VERSION and atlas.attributes_checked
     assert main(["atlas", "info", str(good)]) == 0
-    assert "pendjax-atlas v6, complete" in capsys.readouterr().out
+    assert f"pendjax-atlas v{store.FORMAT_VERSION}, complete" in capsys.readouterr().out
 
 
 # -- memory from a crafted file (declared sizes against what is stored) ------------------------------
@@ -327,7 +327,8 @@ def test_the_build_stores_the_reason_of_each_delta_c():
     spec = load_spec(ROOT / "atlas" / "tiny.toml")
     task = next(t for t in atlas_build.chunk_tasks(spec) if t.job == "critical")
     arrays = atlas_build.run_task(spec.bundle(), task)
-    assert set(arrays) == set(store.job_variables("critical"))
+    assert set(arrays) == {v for v in store.job_variables("critical")
+                           if not store.VARIABLES[v].sensitivity}   # a plain sweep
     options = pj.ContinuationOptions(window=spec.grid.window)
     sweep = spec.sweep(task.sweep)  # the job's conditions: the sweep's at its first δ, δ = 0
     first = {k: np.take(np.reshape(v, sweep.shape), 0, axis=sweep.dims.index("delta")).reshape(-1)

@@ -12,7 +12,7 @@ from pendjax.atlas.store import integrity
 from pendjax.atlas.errors import AtlasError
 from pendjax.atlas.lookup import Lookup
 from pendjax.atlas.query import Atlas
-from pendjax.atlas.store import open_atlas
+from pendjax.atlas.store import FORMAT_VERSION, open_atlas
 from pendjax.cli import main
 from atlas_files import copy, edit
 from helpers import random_full_queries, write_synthetic
@@ -62,7 +62,7 @@ def assert_refused(path, match: str, capsys) -> None:
 
 def test_the_good_file_reads(good, capsys):
     assert main(["atlas", "info", str(good)]) == 0
-    assert "pendjax-atlas v6, complete" in capsys.readouterr().out
+    assert f"pendjax-atlas v{FORMAT_VERSION}, complete" in capsys.readouterr().out
 
 
 def test_zeroed_bytes_of_a_dataset_fail_its_checksum(good, tmp_path, capsys):

@@ -25,7 +25,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from . import rounds, store
+from . import derivatives, rounds, store
 from .. import budget
 from .. import conventions as cv
 from .._outputs import same_file
@@ -78,6 +78,7 @@ def _axis(name: str, values, along=None) -> store.Axis:
 def layouts(spec: AtlasSpec, slots: int) -> list[store.GroupLayout]:
     """The HDF5 group layout of every sweep (`slots`: equilibrium slots per condition)."""
     beta_r, r = spec.grid.axes()
+    model = spec.model() if any(s.sensitivity for s in spec.sweeps) else None
     return [
         store.GroupLayout(
             name=s.name,
@@ -86,6 +87,7 @@ def layouts(spec: AtlasSpec, slots: int) -> list[store.GroupLayout]:
             beta_r=_axis("beta_r", beta_r), r=_axis("r", r), slots=slots,
             dtype=np.dtype(spec.numerics.dtype).str, critical=spec.numerics.critical,
             description=s.description,
+            sensitivity=derivatives.record(model, s.sensitivity) if s.sensitivity else "",
         )
         for s in spec.sweeps
     ]
@@ -157,7 +159,7 @@ def _conditions(spec: AtlasSpec, task: Task):
     return Condition(**{k: jnp.asarray(v, dtype=dtype) for k, v in values.items()})
 
 
-def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
+def _region_arrays(spec: AtlasSpec, model, cond, paths=()) -> dict[str, np.ndarray]:
     from ..conventions import EquilibriumKind
     from ..region import stable_region
 
@@ -170,7 +172,10 @@ def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
     points, eig = np.asarray(eq.points), np.asarray(eq.eigvals)
     counts, intervals = np.asarray(summary.counts), np.asarray(summary.intervals)
     stable = np.asarray(eq.valid) & (kind == EquilibriumKind.STABLE)
+    sens = {} if not paths else derivatives.region_derivatives(
+        model, cond, spec.numerics.region, np.asarray(reg.labels) >= 0, paths)
     return {
+        **sens,
         "labels": np.asarray(reg.labels, np.int8),
         "r_lo": np.asarray(summary.r_lo), "r_hi": np.asarray(summary.r_hi),
         "interval_lo": intervals[..., 0], "interval_hi": intervals[..., 1],
@@ -192,18 +197,22 @@ def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
     }
 
 
-def _critical_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
-    """δ_c on both sides (rad) and how each continuation ended (`ContinuationEvent` codes)."""
+def _critical_arrays(spec: AtlasSpec, model, cond, paths=()) -> dict[str, np.ndarray]:
+    """δ_c on both sides (rad) and how each continuation ended (`ContinuationEvent` codes); with
+    sensitivity `paths`, their derivatives (`pendjax.atlas.derivatives`)."""
     from ..critical import critical_steering_info
     from ..options import ContinuationOptions
     from ..region import traced_once
 
     options = ContinuationOptions(window=spec.grid.window)
-    dtype, model = spec.numerics.dtype, traced_once(model)
+    dtype, traced = spec.numerics.dtype, traced_once(model)
     out = {}
     for name, side in (("delta_c", 1), ("delta_c_neg", -1)):
-        info = critical_steering_info(model, cond, options, side=side, dtype=dtype)
+        info = critical_steering_info(traced, cond, options, side=side, dtype=dtype)
         out[name], out[f"{name}_reason"] = np.asarray(info.delta_c), np.asarray(info.event, np.int8)
+        if paths:
+            out.update(derivatives.critical_derivatives(model, cond, name, info.delta_c,
+                                                        info.point, paths))
     return out
 
 
@@ -219,7 +228,8 @@ def run_task(bundle: str, task: Task) -> dict[str, np.ndarray]:
     spec, model = prepared(bundle)
     cond = _conditions(spec, task)
     fn = _region_arrays if task.job == "region" else _critical_arrays
-    return {k: np.asarray(v)[: task.size] for k, v in fn(spec, model, cond).items()}
+    paths = spec.sweep(task.sweep.split(".")[0]).sensitivity   # a stage group: its sweep's
+    return {k: np.asarray(v)[: task.size] for k, v in fn(spec, model, cond, paths).items()}
 
 
 def side_process_wanted() -> bool:

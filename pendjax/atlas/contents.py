@@ -193,7 +193,9 @@ def sweep_dataset(sweep, decode: bool = True):
     Dims and coordinates as in the file (`xarray.open_dataset(path, engine="h5netcdf",
     group=NAME)` shows the same): every condition axis (size 1 where the sweep holds it fixed;
     `ds.squeeze()` drops those), a tied axis as a coordinate along its leader, `beta_r`, `r`,
-    `slot`, `eig`, `interval`; every coordinate and variable with `units` and `long_name`. The
+    `slot`, `eig`, `interval` (and, with sensitivity datasets, `wrt` with the coordinates
+    `parameter`, `parameter_units`, `parameter_value`: the parameters' paths, units and values);
+    every coordinate and variable with `units` and `long_name`. The
     variables are the file's but `done`/`critical_done` (`SKIPPED`), in the current format
     version whatever the file's (`margin_error`, the classifier's error bound per node, NaN for
     a file older than version 5), plus `label`, the `Label` of every grid point; `decode` as in
@@ -209,6 +211,16 @@ def sweep_dataset(sweep, decode: bool = True):
     for name, n in index.items():
         coords[name] = xr.Variable((name,), np.arange(n, dtype="i4"),
                                    {"units": "1", "long_name": store.INDEX_AXES[name]})
+    record = sweep.sensitivity
+    if record:
+        coords[store.WRT] = xr.Variable((store.WRT,), np.arange(len(record), dtype="i4"),
+                                        {"units": "1", "long_name": store.WRT_LONG_NAME})
+        for key, long_name in (("path", "parameter path (pendjax.parampath)"),
+                               ("units", "units of the parameter"),
+                               ("value", "value of the parameter in the model")):
+            name = "parameter" if key == "path" else f"parameter_{key}"
+            coords[name] = xr.Variable((store.WRT,), np.array([p[key] for p in record]),
+                                       {"long_name": long_name})
     variables = {}
     for name in sweep.variables:
         if name in SKIPPED:

@@ -11,6 +11,10 @@ with constrained layout, the legend and colour bar outside the data and one titl
 - "map": r_lo and r_hi as two colour maps over (β_r, p), one shared colour bar.
 - "surface": the paper's pair of 3-D surfaces over (β_r, p) (the top one can hide the bottom one).
 
+`plot_sensitivity` draws, for a sweep with sensitivity datasets (format version 7), the map of
+∂r_hi/∂p over (β_r, p) for each of its parameters, on a diverging scale centred on 0 (red: r_hi
+rises with the parameter), grey where a column has no stable point.
+
 `plot_atlas` writes the figures of an atlas file (`pendjax atlas plot`) with
 `pendjax._outputs.write_figure`, which picks the format from the suffix (PNG, PDF, SVG). Axes are
 labelled with the symbols and SI units of `pendjax.conventions.AXES`.
@@ -172,8 +176,9 @@ def plot_surfaces(beta_r, param, r_lo, r_hi, *, param_label: str = "p",
     return fig
 
 
-def plot_sweep(sweep, *, style: str = DEFAULT_STYLE):
-    """`plot_surfaces` of a one-axis sweep of an open atlas (`pendjax.atlas.store.SweepData`)."""
+def _one_axis(sweep):
+    """(the one varying axis of `sweep`, name → that variable with the fixed condition dims
+    dropped, the axes tied to it); AtlasError for a sweep along more or fewer axes."""
     varying = sweep.varying
     if len(varying) != 1:
         raise AtlasError(f"sweep {sweep.name!r} varies {len(varying)} axes "
@@ -181,10 +186,15 @@ def plot_sweep(sweep, *, style: str = DEFAULT_STYLE):
     axis = varying[0]
     k = sweep.dims.index(axis)
     squeeze = tuple(i for i in range(len(sweep.dims)) if i != k)
-    r_lo = np.squeeze(sweep.read("r_lo"), axis=squeeze)
-    r_hi = np.squeeze(sweep.read("r_hi"), axis=squeeze)
-    clipped = np.squeeze(sweep.read("edge_points"), axis=squeeze) > 0
     followers = tuple(f for f, lead in sweep.ties.items() if lead == axis)
+    return axis, lambda name: np.squeeze(sweep.read(name), axis=squeeze), followers
+
+
+def plot_sweep(sweep, *, style: str = DEFAULT_STYLE):
+    """`plot_surfaces` of a one-axis sweep of an open atlas (`pendjax.atlas.store.SweepData`)."""
+    axis, along, followers = _one_axis(sweep)
+    r_lo, r_hi = along("r_lo"), along("r_hi")
+    clipped = along("edge_points") > 0
     fixed = [_value(d, sweep.axis(d)[0]) for d in sweep.dims if d != axis]
     n_clipped = int(np.any(clipped, axis=-1).sum())
     clip = (f"; the window clips it at {n_clipped} of {clipped.shape[0]} (×)" if n_clipped else
@@ -196,13 +206,50 @@ def plot_sweep(sweep, *, style: str = DEFAULT_STYLE):
                          clipped=clipped, r_window=(float(r[0]), float(r[-1])))
 
 
+def sensitivity_map(sweep, surface: str = "r_hi"):
+    """(β_r (nβ,), swept values (n,), axis label, derivatives (P, n, nβ), parameters record) of
+    `d_<surface>` of a one-axis sweep (`pendjax.atlas.store.SweepData`)."""
+    record = sweep.sensitivity
+    if not record:
+        raise AtlasError(f"sweep {sweep.name!r} has no sensitivity datasets (its spec has no "
+                         f"[sweep.{sweep.name}.sensitivity] table)")
+    axis, along, followers = _one_axis(sweep)
+    d = along(f"d_{surface}")                                          # (n, nβ, P)
+    return (sweep.axis("beta_r"), sweep.axis(axis), _label(axis, followers),
+            np.moveaxis(d, -1, 0), record)
+
+
+def plot_sensitivity(sweep, surface: str = "r_hi"):
+    """Figure of ∂<surface>/∂p (default ∂r_hi/∂p) of a one-axis sweep, one panel per parameter;
+    returns the matplotlib `Figure`."""
+    import matplotlib.pyplot as plt
+
+    beta_r, values, label, d, record = sensitivity_map(sweep, surface)
+    fig, axes = plt.subplots(1, len(record), figsize=(4.2 * len(record) + 1.5, 4.4),
+                             layout="constrained", squeeze=False)
+    cmap = plt.get_cmap("RdBu_r").with_extremes(bad="0.45")
+    for ax, data, p in zip(axes[0], d, record):
+        finite = data[np.isfinite(data)]
+        lim = float(np.abs(finite).max()) if finite.size and np.abs(finite).max() > 0 else 1.0
+        mesh = ax.pcolormesh(beta_r, values, np.ma.masked_invalid(data), cmap=cmap, vmin=-lim,
+                             vmax=lim, shading="nearest")
+        ax.set_xlabel(BETA_R.label)
+        ax.set_title(f"∂{surface}/∂{p['path']}", fontsize="medium")
+        unit = "" if p["units"] == "1" else f" per {p['units']}"
+        fig.colorbar(mesh, ax=ax, label=f"rad/s{unit}", pad=0.02)
+    axes[0][0].set_ylabel(label)
+    fig.suptitle(f"Sweep '{sweep.name}': sensitivity of {surface} (grey: no stable point)")
+    return fig
+
+
 def one_axis_sweeps(atlas) -> list[str]:
     """The sweeps of an open `AtlasFile` that vary exactly one axis (the plottable ones)."""
     return [name for name in atlas.sweeps if len(atlas[name].varying) == 1]
 
 
 def plot_atlas(path, sweeps=None, *, output=None, fmt: str = "png", style: str = DEFAULT_STYLE,
-               dpi: int = 150, progress: bool = False) -> list[pathlib.Path]:
+               dpi: int = 150, progress: bool = False,
+               sensitivity: bool = False) -> list[pathlib.Path]:
     """Write the figure of each sweep of the atlas file `path`; returns the files written.
 
     **Arguments:**
@@ -212,6 +259,8 @@ def plot_atlas(path, sweeps=None, *, output=None, fmt: str = "png", style: str =
     - `fmt`: the format of the default names: "png", "pdf" or "svg".
     - `style`: see `plot_surfaces`; `dpi`: resolution of PNG files.
     - `progress`: a progress bar over the sweeps on stderr.
+    - `sensitivity`: draw `plot_sensitivity` (∂r_hi/∂p) instead of the surfaces, for the sweeps
+      with sensitivity datasets (default names `<atlas stem>_<sweep>_d_r_hi.<fmt>`).
     """
     from .store import open_atlas
 
@@ -219,9 +268,12 @@ def plot_atlas(path, sweeps=None, *, output=None, fmt: str = "png", style: str =
         raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     path = pathlib.Path(path)
     with open_atlas(path) as atlas:
-        names = list(sweeps) if sweeps else one_axis_sweeps(atlas)
+        names = list(sweeps) if sweeps else [n for n in one_axis_sweeps(atlas)
+                                             if not sensitivity or atlas[n].sensitivity]
         if not names:
-            raise AtlasError(f"{path}: no sweep varies exactly one axis; name one with --sweep")
+            what = " and has sensitivity datasets" if sensitivity else ""
+            raise AtlasError(f"{path}: no sweep varies exactly one axis{what}; name one with "
+                             "--sweep")
         out = pathlib.Path(output) if output is not None else pathlib.Path(".")
         if out.suffix and not out.is_dir():
             figure_format(out)
@@ -233,7 +285,8 @@ def plot_atlas(path, sweeps=None, *, output=None, fmt: str = "png", style: str =
             if not out.is_dir():
                 raise ValueError(f"{out}: no such folder (a file name needs a suffix: "
                                  f"{', '.join('.' + f for f in FORMATS)})")
-            targets = [out / f"{path.stem}_{name}.{fmt}" for name in names]
+            tail = "_d_r_hi" if sensitivity else ""
+            targets = [out / f"{path.stem}_{name}{tail}.{fmt}" for name in names]
         for target in targets:  # a default name may be the atlas itself by another name (a link)
             if same_file(target, path):
                 raise AtlasError(f"{target}: is the atlas {path} (a link to it); write the figure "
@@ -241,7 +294,8 @@ def plot_atlas(path, sweeps=None, *, output=None, fmt: str = "png", style: str =
         written = []
         with progress_bar(len(names), progress and len(names) > 1, f"plot {path.name}", "fig") as bar:
             for name, target in zip(names, targets):
-                fig = plot_sweep(atlas[name], style=style)
+                fig = (plot_sensitivity(atlas[name]) if sensitivity
+                       else plot_sweep(atlas[name], style=style))
                 written.append(write_figure(fig, target, dpi=dpi, close=True))
                 bar.update(1)
     return written

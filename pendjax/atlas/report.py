@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..conventions import ContinuationEvent
-from . import clipped
+from . import clipped, elasticities
 
 
 def describe(atlas, rows: int = 12) -> str:
@@ -75,6 +75,7 @@ def _sweep(s, rows: int) -> list[str]:
         lines += [f"  {_critical_text(s, name)}" for name in ("delta_c", "delta_c_neg")]
     lines += clipped.lines(s, rows)
     lines += refinement_lines(s)
+    lines += elasticities.lines(s, rows)
     return lines + _table(s, area, exists, undecided, rows)
 
 
@@ -249,6 +250,7 @@ def sweep_json(s) -> dict:
         "area": _stats(s.read("area"), s.units("area")),
         "window_clipping": clipped.sweep_json(s),
         "refinement": s.refinement,
+        "sensitivity": elasticities.sweep_json(s),
     }
     for name in ("delta_c", "delta_c_neg"):
         out[name] = _stats(s.read(name), s.units(name)) if name in s.variables else None
@@ -268,7 +270,9 @@ def describe_json(atlas) -> dict:
     `counts` (conditions with a stable equilibrium; stable, diverged and undecided grid points;
     columns with several stable intervals), `area` (within the window), `window_clipping` (where
     the window clips the stable set: `pendjax.atlas.clipped.sweep_json`), `refinement` (an
-    adaptive sweep's record, `SweepData.refinement`; null for a plain sweep), `delta_c`,
+    adaptive sweep's record, `SweepData.refinement`; null for a plain sweep), `sensitivity`
+    (the parameters and largest elasticities, `pendjax.atlas.elasticities.sweep_json`; null
+    without sensitivity datasets), `delta_c`,
     `delta_c_neg` (`units`, `count`
     of finite values `of` all, `min`, `max`, `mean`, and for δ_c `reasons`: how many conditions'
     continuations ended in each `ContinuationEvent`, by its lower-case name, `saddle_node` the

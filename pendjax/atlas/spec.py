@@ -26,7 +26,7 @@ from .. import conventions as cv
 from .. import presets
 from ..grid import StateGrid
 from ..options import RegionOptions
-from . import refinement
+from . import derivatives, refinement
 from . import spec_values as sv
 from .errors import SpecError
 from .refinement import Refinement
@@ -121,6 +121,8 @@ class Sweep:
     - `description`: free text.
     - `refine`: the sweep's adaptive refinement (`pendjax.atlas.refinement.Refinement`, its
       `[sweep.<name>.refine]` table; None: the grid is the spec's); `values` are then round 0's.
+    - `sensitivity`: the model parameter paths of its sensitivity datasets (the
+      `[sweep.<name>.sensitivity]` table, `pendjax.atlas.derivatives`; (): none).
     """
 
     name: str
@@ -128,6 +130,7 @@ class Sweep:
     ties: Mapping[str, str]
     description: str = ""
     refine: Refinement | None = None
+    sensitivity: tuple[str, ...] = ()
 
     @property
     def dims(self) -> tuple[str, ...]:
@@ -172,7 +175,7 @@ def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
         raise SpecError(f"{key}: a sweep name must be letters, digits and '_' (not starting with a "
                         f"digit), got {name!r}")
     table = sv.table(table, key)
-    sv.known(table, key, AXES + ("description", "refine"))
+    sv.known(table, key, AXES + ("description", "refine", derivatives.KEY))
     values, ties = {}, {}
     for axis in AXES:
         raw = table.get(axis, nominal[axis])
@@ -201,7 +204,9 @@ def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
         refine = refinement.parse(table["refine"], f"{key}.refine", varying, ties)
     return Sweep(name=name, values=MappingProxyType(values), ties=MappingProxyType(ties),
                  description=sv.text(table.get("description", ""), f"{key}.description"),
-                 refine=refine)
+                 refine=refine, sensitivity=derivatives.parse(table[derivatives.KEY],
+                                                              f"{key}.{derivatives.KEY}")
+                 if derivatives.KEY in table else ())
 
 
 # -- the spec --------------------------------------------------------------------------------------
@@ -552,6 +557,9 @@ def parse_spec(text: str, source: str = "<string>", *, check_model: bool = True,
         model = spec.model()
         for s in spec.sweeps:
             _check_load_shift(model, s)
+            if s.sensitivity:
+                derivatives.check(model, f"sweep.{s.name}.{derivatives.KEY}", s.sensitivity,
+                                  spec.numerics.region.method)
     return spec
 
 

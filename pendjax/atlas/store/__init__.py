@@ -25,13 +25,14 @@ from .check import check_layout
 from .lock import OutputLock
 from .reader import AtlasFile, SweepData, open_atlas, progress
 from .schema import (FORMAT, FORMAT_VERSION, INDEX_AXES, JOBS, VARIABLES, Axis, GroupLayout, Var,
-                     SIDE_COUNT, edge_variables, job_variables, limit_cycle_columns,
+                     SIDE_COUNT, SURFACES, WRT, WRT_LONG_NAME, edge_variables, job_variables, limit_cycle_columns,
                      undecided_per_column)
 from .writer import AtlasWriter
 from .stages import add as add_stages, merge as merge_stages
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "INDEX_AXES", "JOBS", "LOCK_SUFFIX", "PART_SUFFIX",
            "VARIABLES", "AtlasError", "AtlasFile", "AtlasWriter", "Axis", "add_stages", "merge_stages", "GroupLayout",
-           "OutputLock", "SIDE_COUNT", "SweepData", "Var", "check_layout", "edge_variables",
+           "OutputLock", "SIDE_COUNT", "SURFACES", "WRT", "WRT_LONG_NAME", "SweepData", "Var",
+           "check_layout", "edge_variables",
            "final_path", "job_variables", "limit_cycle_columns", "open_atlas", "progress",
            "temporary_path", "undecided_per_column"]

@@ -12,7 +12,8 @@ from ... import conventions as cv
 from ...conventions import NO_SLOT, Outcome
 from ..errors import AtlasError
 from . import integrity
-from .schema import INDEX_AXES, SIDE_COUNT, SLOT_CODED, V1_NO_SLOT, VARIABLES, index_axes
+from .schema import (INDEX_AXES, SIDE_COUNT, SLOT_CODED, V1_NO_SLOT, VARIABLES, WRT, index_axes,
+                     sensitivity_record)
 
 RAW_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError)
 """What h5py and numpy raise on a damaged or forged file; readers turn them into `AtlasError`."""
@@ -83,7 +84,7 @@ def _group_layout(f: h5py.File, name: str, version: int, complete: bool, where: 
              and all(lead in dims for lead in ties.values()),
              f"attributes dims={' '.join(dims)!r} ties={' '.join(map('='.join, ties.items()))!r} "
              f"do not name each condition axis once, in the order {', '.join(cv.CONDITION_NAMES)}")
-    known = {*cv.CONDITION_NAMES, "beta_r", "r", *INDEX_AXES, *VARIABLES}
+    known = {*cv.CONDITION_NAMES, "beta_r", "r", *INDEX_AXES, WRT, *VARIABLES}
     unstored = 0
     for key, d in g.items():
         where[0] = f"{name}/{key}"
@@ -121,8 +122,21 @@ def _group_layout(f: h5py.File, name: str, version: int, complete: bool, where: 
              f"({sizes.get('interval', '-')}), side ({sizes.get('side', '-')}): expected >= 1, 2, "
              f">= 1, {SIDE_COUNT} values")
     critical = "critical_done" in g
+    sensitive = version >= 7 and "sensitivity" in g.attrs
+    if sensitive:
+        where[0] = f"{name}/{WRT}"
+        d = _dataset(g, WRT)
+        _require(d.ndim == 1 and d.dtype.kind in "iu",
+                 "an index axis must hold the integers 0, 1, ..., n-1")
+        sizes[WRT] = d.size
+        where[0] = name
+        try:
+            sensitivity_record(integrity.text(g.attrs, "sensitivity"), d.size)
+        except ValueError as err:
+            raise integrity.Invalid(str(err)) from None
     for var_name, var in VARIABLES.items():
-        if var.since > version or (var.job == "critical" and not critical):
+        if (var.since > version or (var.job == "critical" and not critical)
+                or (var.sensitivity and not sensitive)):
             continue
         where[0] = f"{name}/{var_name}"
         d = _dataset(g, var_name)
@@ -149,7 +163,7 @@ def _group_values(g: h5py.Group, dims, sizes: dict, version: int, complete: bool
         if key == "labels":  # the grid labels are verified when read (no classifier needs them)
             continue
         data = values[key] = d[...]  # reading verifies the checksum
-        if key in INDEX_AXES:
+        if key in INDEX_AXES or key == WRT:
             _require(np.array_equal(data, np.arange(data.size)),
                      "an index axis must hold the integers 0, 1, ..., n-1")
         elif key not in VARIABLES:

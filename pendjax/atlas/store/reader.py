@@ -18,7 +18,8 @@ from . import integrity
 from .files import PART_SUFFIX, Closing, h5read
 from .check import RAW_ERRORS, check_codes, check_layout
 from .schema import (DERIVED, FORMAT, FORMAT_VERSION, JOBS, ROOT_TEXT, SLOT_CODED, V1_NO_SLOT, VARIABLES,
-                     as_text, edge_variables, limit_cycle_columns, undecided_per_column)
+                     as_text, edge_variables, limit_cycle_columns, sensitivity_record,
+                     undecided_per_column)
 
 
 def count_done(f: h5py.File) -> tuple[int, int]:
@@ -131,6 +132,15 @@ class SweepData:
         return record
 
     @property
+    def sensitivity(self) -> list[dict] | None:
+        """The parameters of the sweep's sensitivity datasets (format version 7, the group
+        attribute `sensitivity`), one dict {path, value, units, symbol, long_name} per index of
+        the `wrt` axis; None for a sweep without them."""
+        if self._version < 7 or "sensitivity" not in self._g.attrs:
+            return None
+        return sensitivity_record(integrity.text(self._g.attrs, "sensitivity"))
+
+    @property
     def size(self) -> int:
         return math.prod(self.shape)
 
@@ -151,8 +161,8 @@ class SweepData:
         return self._g["interval"].shape[0] if self._version >= 3 else 1
 
     def axis(self, name: str) -> np.ndarray:
-        """Values of a condition axis (tied ones included), `beta_r`, `r`, `slot`, `eig` or
-        `interval`."""
+        """Values of a condition axis (tied ones included), `beta_r`, `r`, `slot`, `eig`,
+        `interval`, `side` or (a sweep with sensitivity datasets) `wrt`."""
         if name not in self._g or name in VARIABLES:
             raise AtlasError(f"{self._path}: sweep {self.name!r} has no axis {name!r}")
         return self._read(name, ())

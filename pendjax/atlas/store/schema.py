@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import json
 from collections.abc import Mapping
 
 import numpy as np
@@ -21,7 +22,7 @@ from ...conventions import NO_SLOT, EquilibriumKind, Outcome
 from .. import provenance
 
 FORMAT = "pendjax-atlas"
-FORMAT_VERSION = 6
+FORMAT_VERSION = 7
 """Root attributes `format` and `format_version`: readers refuse other names and newer versions.
 Version 2 marks an empty slot (`eq_kind`) and no primary equilibrium (`primary`) with `NO_SLOT`
 (−4); version 1 marked both with −1 (`V1_NO_SLOT`). Version 3 adds the stable intervals of each
@@ -39,11 +40,14 @@ was built without cycle detection), and the error bound of the classifier's marg
 file's answers have no bound). Version 6 adds the record of an adaptive sweep (the group
 attribute `refinement`, JSON: its settings, the round that inserted each node of each refined
 axis and why the rounds stopped, `pendjax.atlas.refinement`); an older file has no adaptive
-sweep."""
+sweep. Version 7 adds the sensitivity datasets of a sweep whose spec asks for them (`SENSITIVITY`:
+the derivatives `d_<surface>` of area, r_lo, r_hi, delta_c and delta_c_neg along the index axis
+`wrt`, the parameters the group attribute `sensitivity` lists, and their elasticities
+`e_<surface>`, `pendjax.atlas.derivatives`); an older file has none."""
 
 GROUP_EXTRA = ("refinement", "stage_of", "stage_round", "stage_axis")
-"""Group attributes beyond dims, ties and description: `refinement` (version 6) on an adaptive
-sweep of a complete file; the `stage_*` ones only on the stage groups of a `.part` file
+"""Group attributes beyond dims, ties, description and sensitivity: `refinement` (version 6) on
+an adaptive sweep of a complete file; the `stage_*` ones only on the stage groups of a `.part` file
 (`pendjax.atlas.store.stages`)."""
 
 LIBVER = ("v110", "v110")
@@ -87,6 +91,11 @@ INDEX_AXES = {"slot": "equilibrium slot (sorted by beta_r)",
 `side` (`len(SIDES)` values) from version 5 (`index_axes`)."""
 INDEX_SINCE = {"interval": 3, "side": 5}
 """The format version that introduced each index axis (the others: version 1)."""
+WRT = "wrt"
+WRT_LONG_NAME = ("parameter a derivative is taken with respect to (index into the group "
+                 "attribute 'sensitivity')")
+"""The index axis of the sensitivity datasets (version 7), only in a group with the attribute
+`sensitivity` (JSON: a list of {path, value, units, symbol, long_name}, one per index)."""
 SIDE_COUNT = len(SIDES)
 """The size of the `side` index axis: the window's four sides (`pendjax.clipping.SIDES`)."""
 
@@ -97,7 +106,8 @@ def index_axes(version: int) -> tuple[str, ...]:
 
 _EXTRA_DIMS = {"cond": (), "cond+beta_r": ("beta_r",), "cond+beta_r+interval": ("beta_r", "interval"),
                "cond+grid": ("beta_r", "r"), "cond+slot": ("slot",), "cond+slot+eig": ("slot", "eig"),
-               "cond+side": ("side",)}
+               "cond+side": ("side",), "cond+wrt": ("wrt",), "cond+beta_r+wrt": ("beta_r", "wrt"),
+               "reduced+wrt": ("wrt",)}
 """The dimensions a shape kind of `Var.dims` adds after the condition dimensions."""
 
 
@@ -105,7 +115,7 @@ _EXTRA_DIMS = {"cond": (), "cond+beta_r": ("beta_r",), "cond+beta_r+interval": (
 class Var:
     """One stored variable: `dims` is a shape kind ("cond", "cond+beta_r", "cond+beta_r+interval",
     "cond+grid", "cond+slot", "cond+slot+eig", "cond+side", "reduced" = the condition dims without
-    `delta`).
+    `delta`; "cond+wrt", "cond+beta_r+wrt", "reduced+wrt": a sensitivity dataset).
 
     - `flags`: the codes of the variable, written as CF `flag_values`/`flag_meanings`: a code
       enumeration, or (value, meaning) pairs; `slots`: the slot indices 0..K−1 are codes too.
@@ -126,9 +136,14 @@ class Var:
     def dimensions(self, cond_dims: tuple[str, ...]) -> tuple[str, ...]:
         """The dimension names of the variable in a group whose condition dimensions are
         `cond_dims`."""
-        if self.dims == "reduced":
-            return tuple(d for d in cond_dims if d != "delta")
+        if self.dims.startswith("reduced"):
+            return tuple(d for d in cond_dims if d != "delta") + _EXTRA_DIMS.get(self.dims, ())
         return tuple(cond_dims) + _EXTRA_DIMS[self.dims]
+
+    @property
+    def sensitivity(self) -> bool:
+        """Whether the variable is a sensitivity dataset (stored only where a group has `wrt`)."""
+        return self.dims.endswith("+wrt")
 
     def flag_attributes(self, slots: int) -> dict:
         """The CF `flag_values`/`flag_meanings` of a coded variable (`slots`: the group's K)."""
@@ -156,6 +171,19 @@ _REASON_FLAGS = (*((int(e), e.name.lower()) for e in cv.ContinuationEvent),
 _REASONS = ("0 saddle_node (delta_c found), 1 no_fold (none up to delta_max or the window's "
             "edge), 2 other_event (the branch lost stability another way first, e.g. Hopf, or is "
             "not stable at delta = 0), 3 failed (the continuation did not converge)")
+
+SURFACES = {
+    "area": ("cond+wrt", "rad^2/s", "region", "the separatrix crossings of the boundary cells"),
+    "r_lo": ("cond+beta_r+wrt", cv.R.units, "region", "the separatrix crossing at the edge; 0 "
+             "where the edge is a window edge or a midpoint"),
+    "r_hi": ("cond+beta_r+wrt", cv.R.units, "region", "the separatrix crossing at the edge; 0 "
+             "where the edge is a window edge or a midpoint"),
+    "delta_c": ("reduced+wrt", cv.DELTA.units, "critical", "implicit function theorem at the fold"),
+    "delta_c_neg": ("reduced+wrt", cv.DELTA.units, "critical",
+                    "implicit function theorem at the fold"),
+}
+"""The surfaces a sweep's sensitivity datasets differentiate (version 7): name → (shape kind,
+units, the job that writes them, how the derivative is taken)."""
 
 VARIABLES: Mapping[str, Var] = {
     "labels": Var("cond+grid", "i1", Outcome.NOT_COMPUTED, "1",
@@ -233,6 +261,12 @@ VARIABLES: Mapping[str, Var] = {
                         "edges (pendjax.atlas.bound)", "finish", since=5),
     "critical_done": Var("reduced", "i1", 0, "1", "1 where delta_c has been written", "critical",
                          flags=_MASK),
+    **{f"d_{k}": Var(dims, "f", np.nan, f"{units} per unit of the parameter", f"derivative of {k} "
+                     f"with respect to each parameter of wrt, labels held fixed ({what}; NaN: {k} "
+                     "is NaN)", job, since=7) for k, (dims, units, job, what) in SURFACES.items()},
+    **{f"e_{k}": Var(dims, "f", np.nan, "1", f"elasticity (p/{k}) d{k}/dp of {k} with respect "
+                     f"to each parameter p of wrt (NaN: p or {k} is 0 or NaN)", job, since=7)
+       for k, (dims, units, job, _) in SURFACES.items()},
 }
 """Every variable of a sweep group; `done`/`critical_done` are the resume masks of the two jobs;
 `margin_error` (job "finish") is computed from the others when every job is done
@@ -275,6 +309,8 @@ class GroupLayout:
     - `critical`: whether the group stores delta_c (the "critical" job).
     - `attrs`: further group attributes (of `GROUP_EXTRA`: an adaptive sweep's record, a stage
       group's place in the build, `pendjax.atlas.store.stages`).
+    - `sensitivity`: the group attribute `sensitivity` (JSON, version 7) of a sweep that stores
+      the sensitivity datasets ("": none): the parameters along `wrt`.
     """
 
     name: str
@@ -287,10 +323,31 @@ class GroupLayout:
     critical: bool = True
     description: str = ""
     attrs: Mapping = dataclasses.field(default_factory=dict)
+    sensitivity: str = ""
 
     @property
     def shape(self) -> tuple[int, ...]:
         return tuple(a.values.size for a in self.dims)
+
+
+def sensitivity_record(text: str, size: int | None = None) -> list[dict]:
+    """The parameters of a group attribute `sensitivity` (JSON: a list of {path, value, units,
+    symbol, long_name}); `size`: the length of the group's `wrt` axis it must match. Raises
+    ValueError naming what is wrong."""
+    try:
+        record = json.loads(text)
+        ok = isinstance(record, list) and all(
+            isinstance(p, dict) and isinstance(p.get("path"), str) and isinstance(p.get("units"), str)
+            and isinstance(p.get("value"), (int, float)) for p in record)
+    except ValueError:
+        ok = False
+    if not ok or not record:
+        raise ValueError("attribute 'sensitivity' is not a list of parameters {path, value, units, "
+                         "...}")
+    if size is not None and len(record) != size:
+        raise ValueError(f"attribute 'sensitivity' lists {len(record)} parameters, the axis wrt "
+                         f"holds {size}")
+    return record
 
 
 def as_text(value) -> str:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime
 import importlib.metadata
+import json
 import math
 import os
 import pathlib
@@ -24,8 +25,8 @@ from .files import Closing, h5open, h5read, h5write, temporary_path
 from .lock import OutputLock, writer_lock
 from .reader import count_done, open_checked
 from .schema import (CONVENTIONS, DEPENDENCIES, FORMAT, FORMAT_VERSION, GROUP_EXTRA, INDEX_AXES,
-                     JOBS, REFERENCES, SIDE_COUNT, VARIABLES, Axis, GroupLayout, as_text,
-                     job_variables)
+                     JOBS, REFERENCES, SIDE_COUNT, VARIABLES, WRT, WRT_LONG_NAME, Axis,
+                     GroupLayout, as_text, job_variables)
 
 
 def dependency_versions() -> dict[str, str]:
@@ -54,6 +55,11 @@ def _create_group(f: h5py.File, layout: GroupLayout, intervals: int) -> None:
     sizes = {"slot": layout.slots, "eig": 2, "interval": intervals, "side": SIDE_COUNT}
     scales = [*layout.dims, layout.beta_r, layout.r,
               *(Axis(k, np.arange(n, dtype="i4"), "1", INDEX_AXES[k]) for k, n in sizes.items())]
+    if layout.sensitivity:
+        g.attrs["sensitivity"] = layout.sensitivity
+        n = len(json.loads(layout.sensitivity))
+        scales.append(Axis(WRT, np.arange(n, dtype="i4"), "1", WRT_LONG_NAME))
+        sizes[WRT] = n
     for ax in scales:
         d = g.create_dataset(ax.name, data=np.asarray(ax.values), fletcher32=True)
         d.make_scale(ax.name)
@@ -65,7 +71,8 @@ def _create_group(f: h5py.File, layout: GroupLayout, intervals: int) -> None:
     cond_dims = tuple(a.name for a in layout.dims)
     sizes.update({a.name: a.values.size for a in scales})
     for name, var in VARIABLES.items():
-        if var.job == "critical" and not layout.critical:
+        if (var.job == "critical" and not layout.critical
+                or var.sensitivity and not layout.sensitivity):
             continue
         dims = var.dimensions(cond_dims)
         shape = tuple(sizes[d] for d in dims)
@@ -205,6 +212,8 @@ class AtlasWriter(Closing):
             mask = g[JOBS[job]]
             runs = hyperslab_runs(np.unravel_index(flat_index, mask.shape))
             for name in job_variables(job):
+                if name not in g:  # a sensitivity dataset of a sweep without them
+                    continue
                 ds, data = g[name], np.asarray(arrays[name])
                 for where, rows in runs:
                     ds[where] = data[rows]
@@ -281,7 +290,8 @@ def _layout_of(g: h5py.Group) -> GroupLayout:
                        beta_r=axis("beta_r"), r=axis("r"), slots=g["slot"].size,
                        dtype=g["r_lo"].dtype.str, critical="critical_done" in g,
                        description=as_text(g.attrs.get("description", "")),
-                       attrs={k: g.attrs[k] for k in GROUP_EXTRA if k in g.attrs})
+                       attrs={k: g.attrs[k] for k in GROUP_EXTRA if k in g.attrs},
+                       sensitivity=as_text(g.attrs.get("sensitivity", "")))
 
 
 def salvage(part: pathlib.Path) -> None:
