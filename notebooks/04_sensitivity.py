@@ -267,3 +267,52 @@ ax.set_xlabel("β_r [rad]")
 ax.set_ylabel("r [rad/s]")
 ax.legend(loc="upper right", fontsize=8)
 gallery.save_figure(fig, "robust_region_mu")
+
+# %% [markdown]
+# ## A sensitivity atlas: how the parameters move the boundary over a sweep
+#
+# An atlas sweep can store, per condition, the derivatives of its surfaces (area, δ_c, r_lo and
+# r_hi per β_r column) with respect to named parameters, with their elasticities
+# (`[sweep.<name>.sensitivity]`, docs/atlas-format.md §2.1 "v7"): the numbers `sensitivity` gives
+# at one condition (the labels held, so valid below a grid cell's effect), computed in the build
+# in forward mode over the listed parameters. Here the Magic Formula substitute over a v_x sweep,
+# with respect to the rear tire's friction and l_f; `atlas info` ranks the elasticities, and the
+# map shows ∂r_hi/∂p over (β_r, v_x) (`pendjax atlas plot --sensitivity`).
+
+# %%
+import tempfile
+import pathlib
+
+from pendjax.atlas import elasticities, store
+from pendjax.atlas.build import build_atlas
+from pendjax.atlas.plot import plot_sensitivity
+from pendjax.atlas.spec import parse_spec
+
+REAR_MU = "rear.mu"   # the issue's "tires.rear.mu", once pendjax.parampath spells it so
+SENS_N = 64 if FULL else 24                      # state-grid points per axis
+SENS_VX = "{ start = 10.0, stop = 40.0, num = 7 }" if FULL else "[15.0, 25.0]"
+spec_text = f"""
+title = "sensitivity atlas of the Magic Formula substitute"
+[vehicle]
+preset = "ford_explorer"
+tire = "magic"
+[grid]
+beta_r = {{ start = -0.5, stop = 0.5, num = {SENS_N} }}
+r = {{ start = -1.5, stop = 1.5, num = {SENS_N} }}
+[numerics]
+method = "both"
+chunk = 4
+[sweep.vx]
+vx = {SENS_VX}
+[sweep.vx.sensitivity]
+parameters = ["{REAR_MU}", "vehicle.lf"]
+"""
+with tempfile.TemporaryDirectory() as folder:
+    out = pathlib.Path(folder) / "sensitivity.h5"
+    t = time.perf_counter()
+    build_atlas(parse_spec(spec_text), out, progress=False)
+    print(f"built in {time.perf_counter() - t:.0f} s")
+    with store.open_atlas(out) as atlas:
+        print("\n".join(elasticities.lines(atlas["vx"])))
+        fig = plot_sensitivity(atlas["vx"])
+gallery.save_figure(fig, "sensitivity_atlas_d_r_hi")

@@ -260,3 +260,34 @@ def test_atlas_plot_draws_the_map_of_d_r_hi(tmp_path):
     write_fake_sensitivity(plain, sensitivity_spec(vx="[15.0, 20.0]", parameters=()))
     with store.open_atlas(plain) as f, pytest.raises(store.AtlasError, match="no sensitivity"):
         plot.plot_sensitivity(f["v"])
+
+
+def test_the_explorer_shows_d_r_hi_beside_the_label_map(tmp_path):
+    """The page of a sensitivity atlas has, beside each node's label map, the plot of its
+    ∂r_hi/∂p (the stored values; a slider move copies the node's, `pjx_node`); a plain sweep's
+    page has none."""
+    from bokeh.models import ColumnDataSource
+
+    from pendjax.explore import page as explore_page
+    from pendjax.explore.figures import js_library
+    from pendjax.explore.nodes import SweepNodes
+    from pendjax.atlas.lookup import Lookup
+
+    path = tmp_path / "fake.h5"
+    expected = write_fake_sensitivity(path, sensitivity_spec(vx="[15.0, 20.0, 25.0]"))
+    d_r_hi = expected[("v", "region")]["d_r_hi"]
+    doc = explore_page.explorer_document(path)
+    sens = [m for m in doc.select({"type": ColumnDataSource}) if "d_1" in m.data]
+    assert len(sens) == 1
+    with store.open_atlas(path) as f:
+        start = SweepNodes(f["v"], Lookup.open(path)).start()
+    for k in range(2):
+        got = np.array([np.nan if v is None else v for v in sens[0].data[f"d_{k}"]])
+        np.testing.assert_array_equal(got, d_r_hi[start, :, k])
+    store_rows = [m for m in doc.select({"type": ColumnDataSource}) if "d_r_hi" in m.data]
+    assert len(store_rows) == 1 and len(store_rows[0].data["d_r_hi"]) == 3
+    assert "s.sens.data = d" in js_library()   # pjx_node copies the node's values
+    plain = tmp_path / "plain.h5"
+    write_fake_sensitivity(plain, sensitivity_spec(vx="[15.0, 20.0]", parameters=()))
+    doc = explore_page.explorer_document(plain)
+    assert not [m for m in doc.select({"type": ColumnDataSource}) if "d_r_hi" in m.data]

@@ -49,6 +49,11 @@ function pjx_node(s, n) {
   s.env.data = {...s.env.data, r_lo: st.r_lo[n], r_hi: st.r_hi[n]}
   if (s.hull) s.hull.data = {x: st.hull_x[n], y: st.hull_y[n]}
   if (s.bg) s.bg.data = {x: st.bg_x[n], y: st.bg_y[n]}
+  if (s.sens) {
+    const d = {...s.sens.data}
+    st.d_r_hi[n].forEach((v, k) => { d["d_" + k] = v })
+    s.sens.data = d
+  }
   for (let q = 0; q < 3; q++)
     s.eqs[q].data = {x: st["eq_x_" + EQ_KINDS[q]][n], y: st["eq_y_" + EQ_KINDS[q]][n]}
   s.summary.text = st.readout[n]

@@ -86,11 +86,12 @@ class MapView:
     hull: object = None
     bg: object = None
 
-    def node_args(self, store, summary, along=(), sliders=(), strides=()) -> dict:
-        """The arguments of `pjx_node` / `pjx_show` for this map, the node summary `Div` and
-        the along-axis plots of the page (`along_figure`), reading the nodes from `store`."""
+    def node_args(self, store, summary, along=(), sliders=(), strides=(), sens=None) -> dict:
+        """The arguments of `pjx_node` / `pjx_show` for this map, the node summary `Div`, the
+        along-axis plots of the page (`along_figure`) and the source of its ∂r_hi/∂p plot
+        (`sensitivity_figure`; None: none), reading the nodes from `store`."""
         return dict(store=store, view=self.view, env=self.env, eqs=self.eqs, hull=self.hull,
-                    bg=self.bg, summary=summary,
+                    bg=self.bg, summary=summary, sens=sens,
                     along=list(along), sliders=list(sliders), strides=list(strides))
 
 
@@ -157,6 +158,38 @@ def map_figure(beta_r, r, columns: dict, title: str, *, envelope_beta, k: int = 
     fig.js_on_event("tap", callback)
     fig.js_on_event("mousemove", callback)
     return MapView(fig, readout, source, env, eqs, view, hull, bg)
+
+
+SENSITIVITY_COLOURS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02")
+"""The line colours of the parameters in `sensitivity_figure` (cycled)."""
+
+
+def sensitivity_figure(beta_r, columns: dict, parameters: list[dict], width: int = 420):
+    """The node's ∂r_hi/∂p over β_r, one line per parameter (`parameters`: the sweep's
+    sensitivity record; `columns["d_r_hi"]`: per parameter, the values over the stored grid's
+    `beta_r`, rad/s per unit of p), with a hover readout of β_r and the value. Returns (figure,
+    its source: columns "beta" and "d_<k>")."""
+    from bokeh.models import ColumnDataSource, HoverTool, PlainText, Title
+    from bokeh.plotting import figure
+
+    data = {"beta": [float(v) for v in beta_r]}
+    data.update({f"d_{k}": v for k, v in enumerate(columns["d_r_hi"])})
+    source = ColumnDataSource(data)
+    fig = figure(title=Title(text=PlainText("∂r_hi/∂p at the node (labels held)")), width=width,
+                 height=520, x_axis_label=cv.BETA_R.label,
+                 y_axis_label="∂r_hi/∂p [rad/s per unit of p]", css_classes=["pendjax-sens"],
+                 tools="pan,wheel_zoom,box_zoom,reset,save", toolbar_location="above")
+    tips = [("β_r [rad]", "@beta{0.000}")]
+    for k, p in enumerate(parameters):
+        unit = "" if p["units"] == "1" else f" [rad/s per {p['units']}]"
+        colour = SENSITIVITY_COLOURS[k % len(SENSITIVITY_COLOURS)]
+        fig.line("beta", f"d_{k}", source=source, color=colour, line_width=2,
+                 legend_label=f"∂r_hi/∂{p['path']}{unit}")
+        tips.append((f"∂r_hi/∂{p['path']}", f"@d_{k}{{0.000e}}"))
+    fig.add_tools(HoverTool(tooltips=tips, mode="vline"))
+    fig.legend.label_text_font_size = "9pt"
+    fig.legend.location = "top_left"
+    return fig, source
 
 
 def along_figure(slider: Slider, columns: dict, at: int, width: int = 300):

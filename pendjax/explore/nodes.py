@@ -254,6 +254,9 @@ class SweepNodes:
             full = lambda name: np.broadcast_to(np.expand_dims(
                 np.asarray(sweep.read(name), float), self.dims.index("delta")), self.shape)
             self.delta_c = np.stack([full("delta_c").ravel(), full("delta_c_neg").ravel()], -1)
+        self.sensitivity = sweep.sensitivity      # ∂r_hi/∂p (nodes, nβ, P), rad/s per unit of p
+        self.d_r_hi = None if not self.sensitivity else flat(
+            "d_r_hi", (self.grid_shape[0], len(self.sensitivity)))
         self._lookup = lookup
         self._conditions = sweep_conditions(sweep)
         self.envelopes = None if envelope is None else sweep_envelopes(sweep, envelope)
@@ -287,8 +290,9 @@ class SweepNodes:
 
     def columns(self, n: int) -> dict:
         """Everything node `n` shows (`node_columns`), and "delta_c" (δ_c, δ_c(−), rad, None where
-        none) and the area (and δ_c) along each slider's axis ("along_area_<axis>",
-        "along_dc_<axis>")."""
+        none), the area (and δ_c) along each slider's axis ("along_area_<axis>",
+        "along_dc_<axis>") and, for a sweep with sensitivity datasets, "d_r_hi" (per parameter,
+        ∂r_hi/∂p over the stored grid's β_r, rad/s per unit of p; None: NaN)."""
         delta_c = None if self.delta_c is None else tuple(map(float, self.delta_c[n]))
         out = node_columns(self.state(n), self.codes[n], self.beta_r, self.r,
                            equilibria=[e[n] for e in self.eq], r_lo=self.r_lo[n],
@@ -301,6 +305,8 @@ class SweepNodes:
                            handling=None if self.handling is None else self.handling[n])
         out["delta_c"] = [None if delta_c is None or not math.isfinite(v) else v
                           for v in (delta_c or (math.nan, math.nan))]
+        if self.d_r_hi is not None:
+            out["d_r_hi"] = [float_list(self.d_r_hi[n, :, k]) for k in range(self.d_r_hi.shape[-1])]
         idx = self.index(n)
         for s in self.sliders:
             line = n + (np.arange(s.values.size) - idx[s.name]) * s.stride

@@ -35,7 +35,8 @@ from ..atlas.lookup import Lookup
 from ..atlas.spec import read_toml
 from ..atlas.store import open_atlas
 from ..atlas.tire_files import stored_spec
-from .figures import along_figure, css_name, html_div, js, map_figure, store_data
+from .figures import (along_figure, css_name, html_div, js, map_figure, sensitivity_figure,
+                      store_data)
 from .nodes import MAX_NODE_CELLS, MAX_TOTAL_CELLS, Slider, SweepNodes, display_stride
 
 
@@ -81,13 +82,16 @@ def sweep_panel(nodes: SweepNodes, total_grid: tuple[int, int]):
     alongs = [along_figure(s, first, index[s.name]) for s in nodes.sliders]
     for q, (_, a) in enumerate(alongs):
         a["q"] = q
+    sens_fig, sens = (None, None) if nodes.d_r_hi is None else sensitivity_figure(
+        nodes.beta_r_full, first, nodes.sensitivity)
     args = view.node_args(store, summary, along=[a for _, a in alongs], sliders=sliders,
-                          strides=[s.stride for s in nodes.sliders])
+                          strides=[s.stride for s in nodes.sliders], sens=sens)
     callback = js("pjx_show(s)", s=args)
     for slider in sliders:
         slider.js_on_change("value", callback)
     controls = column(*sliders, summary, *(f for f, _ in alongs))
-    panel = column(header, row(column(view.figure, view.readout), controls))
+    beside = [] if sens_fig is None else [sens_fig]   # ∂r_hi/∂p beside the label map
+    panel = column(header, row(column(view.figure, view.readout), *beside, controls))
     return panel, view.view
 
 
