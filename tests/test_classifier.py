@@ -54,6 +54,24 @@ def test_jax_and_numpy_paths_agree(synthetic, atlas):
     assert np.any(a.margin == -np.inf)
 
 
+@pytest.mark.parametrize("group", ["slip", "full"])
+def test_jax_margins_and_errors_are_the_numpy_bits_on_two_node_axes(synthetic, atlas, group):
+    """On a sweep whose varying axes have two nodes (one cell: the width of every query's cell
+    the same number, which XLA would divide by as a reciprocal, one rounding off) and on the
+    five-axis sweep, JAX gives numpy's margins and error bounds bit for bit (x64)."""
+    meta = Lookup.open(synthetic).metas[group]
+    rng = np.random.default_rng(12)
+    n = query.CHUNK + 77
+    q = {"beta_r": rng.uniform(-0.5, 0.25, n), "r": rng.uniform(-1.5, 1.5, n)}
+    q.update({d: rng.uniform(a[0], a[-1], n) for d, a in zip(meta.varying, meta.axes)})
+    assert group == "full" or {len(a) for a in meta.axes} == {2}
+    a = Lookup.open(synthetic).classify(**q, group=group)
+    b = atlas.classify(**{k: jnp.asarray(v) for k, v in q.items()}, group=group)
+    assert np.isfinite(a.margin).sum() > n // 2
+    for x, y in ((b.margin, a.margin), (b.error, a.error)):
+        assert np.asarray(x).tobytes() == np.asarray(y).tobytes()
+
+
 def test_jax_and_numpy_paths_agree_on_random_intervals(tmp_path):
     """On an atlas of 0–2 random intervals per column (nonlinear surfaces, UNDECIDED points),
     over every sweep: the same labels, margins to 1e-12 rad/s, the same UNDECIDED shares, for

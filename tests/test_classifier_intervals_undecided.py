@@ -128,7 +128,7 @@ def test_sorting_networks_sort_every_input(d):
     # the 0-1 principle: a network that sorts every 0/1 input sorts every input
     bits = ((np.arange(2 ** d)[:, None] >> np.arange(d)) & 1).astype(float)
     ts = list(bits.T)
-    offsets, weights = rule.NUMPY.simplex(ts, tuple(10 ** k for k in range(d)))
+    _, weights = rule.NUMPY.simplex(0, ts, tuple(10 ** k for k in range(d)))
     values = np.stack([1.0 - np.cumsum(weights[:-1], axis=0)[k] for k in range(d)], axis=1)
     np.testing.assert_array_equal(values, -np.sort(-bits, axis=1))
     np.testing.assert_array_equal(np.sum(weights, axis=0), 1.0)

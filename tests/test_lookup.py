@@ -136,7 +136,7 @@ def test_cell_guess_locates_exactly_like_bisection(axis, fractions):
                         a[0] + np.asarray(fractions) * (a[-1] - a[0])])
     x = np.clip(x, a[0], a[-1])
     expected = np.clip(np.searchsorted(a, x, side="right") - 1, 0, a.size - 2)
-    np.testing.assert_array_equal(rule.NUMPY.cell(a, x, a[0], inv, table), expected)
+    np.testing.assert_array_equal(rule.NUMPY.cell(a, tuple(a), x, inv, table), expected)
 
 
 def test_chunked_batches_equal_one_pass(synthetic, monkeypatch):

@@ -24,9 +24,11 @@ UNDECIDED points and limit cycles) interpolates to +0.0 exactly, and is not read
 
 **The algorithm** (per query; docs/model.md §5 for the labels):
 1. Each condition axis that varies in the sweep and β_r is located (its cell i with
-   a_i ≤ x < a_{i+1}, exact: a floor guess corrected by comparisons, on a uniform axis
+   a_i ≤ x < a_{i+1}, exact: on an axis of at most `rule.SMALL_AXIS` nodes the count of inner
+   nodes ≤ x; on a longer one a floor guess corrected by comparisons, on a uniform axis
    directly, on another through a table of buckets half its smallest spacing wide; bisection
-   where that table would be too long) with the fraction t ∈ [0, 1] inside it.
+   where that table would be too long) with the fraction t ∈ [0, 1] inside it, (x − a_i) over
+   the cell's width a_{i+1} − a_i (stored per cell when the sweep is loaded).
 2. The node rows are interpolated piecewise linearly on the Kuhn triangulation of the cell: with
    the d fractions sorted descending, s_0 ≥ … ≥ s_{d−1} (by a sorting network, elementwise; the
    order of equal fractions does not matter: the vertex between them weighs 0), the simplex

@@ -131,7 +131,10 @@ def widen(lo: float, hi: float) -> tuple[float, float]:
 class Data(NamedTuple):
     """The arrays of one sweep, in the namespace's own type (numpy or jax arrays).
 
-    `axes` (per varying dim) and `beta_r` are the axis values, `cells` per varying dim the
+    `axes` (per varying dim) and `beta_r` are the axis values, `widths` per varying dim and
+    then β_r the widths of their cells (a_{i+1} − a_i, so that locating a query reads one value
+    less; then NaN, never read: XLA takes a gather from a one-value table for that number,
+    and divides by its reciprocal, rounded apart), `cells` per varying dim the
     bucket → cell table of `cell_guess` (None for a uniform axis or bisection); `rows` the node
     rows (see the
     module docstring), nodes in C order of (varying dims, β_r), in the layout of the namespace's
@@ -145,6 +148,7 @@ class Data(NamedTuple):
     rows: Any
     cells: tuple
     error: Any = None
+    widths: tuple = ()
 
 
 def load(sweep, nominal: dict | None = None) -> tuple[SweepMeta, Data]:
@@ -189,5 +193,6 @@ def load(sweep, nominal: dict | None = None) -> tuple[SweepMeta, Data]:
                      zero=tuple(k for k, c in enumerate(columns)
                                 if not np.any(c) and not np.any(np.signbit(c))))
     return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns),
-                      cells=tuple(table for _, table in guesses), error=error)
+                      cells=tuple(table for _, table in guesses), error=error,
+                      widths=tuple(np.append(np.diff(a), np.nan) for a in (*axes, beta_r)))
 

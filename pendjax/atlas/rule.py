@@ -41,19 +41,18 @@ def classify(xp, meta: SweepMeta, data: Data, beta_r, r, xs: list, checks: list,
     queries INVALID (`out_of_range="nan"`)."""
     ok = inside(xp, meta, beta_r, r, xs, checks)
     index, ts = 0, []
-    for a, axis, stride, inv, x, table in zip(meta.axes, data.axes, meta.strides, meta.steps, xs,
-                                              data.cells):
-        i, t = xp.locate(axis, a[0], a[-1], inv, x, table)
+    for a, axis, width, stride, inv, x, table in zip(meta.axes, data.axes, data.widths,
+                                                     meta.strides, meta.steps, xs, data.cells):
+        i, t = xp.locate(axis, width, a, inv, x, table)
         index = index + i * stride
         ts.append(t)
-    ib, tb = xp.locate(data.beta_r, meta.beta_r[0], meta.beta_r[-1], meta.beta_step, beta_r)
+    ib, tb = xp.locate(data.beta_r, data.widths[-1], meta.beta_r, meta.beta_step, beta_r)
     ts.append(tb)
-    offsets, weights = xp.simplex(ts, meta.node_strides)
-    index = index + ib  # the cell's lower corner
-    fields = xp.blend(data.rows, index, offsets, weights, beta_r, meta.zero)
-    error = xp.take(data.error, index)  # the largest bound of the simplex's vertices
-    for offset in offsets[1:]:
-        error = xp.maximum(error, xp.take(data.error, index + offset))
+    corners, weights = xp.simplex(index + ib, ts, meta.node_strides)  # from the lower corner
+    fields = xp.blend(data.rows, corners, weights, beta_r, meta.zero)
+    error = xp.take(data.error, corners[0])  # the largest bound of the simplex's vertices
+    for corner in corners[1:]:
+        error = xp.maximum(error, xp.take(data.error, corner))
     label, margin, undecided, confident = _decide(xp, meta, fields, r, error)
     bad = xp.logical_not(finite(xp, beta_r, r, xs, checks))
     if outside_invalid:
@@ -88,13 +87,13 @@ def inside(xp, meta: SweepMeta, beta_r, r, xs: list, checks: list):
     return ok
 
 
-def locate(xp, axis, lo: float, hi: float, inv_step, x, table=None):
-    """(cell index i, fraction t in [0, 1]) of `x` clamped to [lo, hi] on sorted `axis` (NaN: a
-    valid cell, t NaN; the caller marks such queries INVALID)."""
-    xc = xp.clip(x, lo, hi)
-    i = xp.cell(axis, xc, lo, inv_step, table)
-    a0 = xp.take(axis, i)
-    return i, (xc - a0) / (xp.take(axis, i + 1) - a0)
+def locate(xp, axis, width, a: tuple, inv_step, x, table=None):
+    """(cell index i, fraction t in [0, 1]) of `x` clamped to [a_0, a_{n−1}] on sorted `axis`
+    (its values `a` as Python floats, `width` its cells' widths a_{i+1} − a_i; NaN: a valid
+    cell, t NaN; the caller marks such queries INVALID)."""
+    xc = xp.clip(x, a[0], a[-1])
+    i = xp.cell(axis, a, xc, inv_step, table)
+    return i, (xc - xp.take(axis, i)) / xp.take(width, i)
 
 
 def _interval(xp, fields: list, k: int, r):
@@ -148,8 +147,8 @@ def _decide(xp, meta: SweepMeta, fields: list, r, error):
 
 # -- the namespaces --------------------------------------------------------------------------------
 
-FUNCTIONS = ("asarray", "isfinite", "minimum", "maximum", "abs", "clip", "where", "logical_not",
-             "floor", "searchsorted", "inf", "nan")
+FUNCTIONS = ("asarray", "isfinite", "minimum", "maximum", "fmin", "abs", "clip", "where",
+             "logical_not", "floor", "searchsorted", "inf", "nan")
 """The names `classify` and the array helpers use of an array module, besides `take` (a gather,
 which each namespace does its fastest way), `cell` (the cell index of clamped values on a sorted
 axis, exact), `locate` (the cell and the fraction in it: step 1), `simplex` (the vertices and
@@ -165,63 +164,75 @@ NETWORKS = {1: (), 2: ((0, 1),), 3: ((0, 2), (0, 1), (1, 2)),
 axes + β_r): comparator (i, j), i < j, puts the larger value at i."""
 
 
-def sorted_simplex(xp, ts: list, strides: tuple):
-    """(offsets, weights) of the d+1 simplex vertices (step 2) of fractions `ts` (arrays): the
-    fractions sorted descending, with their axes' strides, by a sorting network (elementwise;
-    the order of equal fractions does not matter, the vertex between them weighs 0)."""
+def sorted_simplex(xp, corner, ts: list, strides: tuple):
+    """(nodes, weights) of the d+1 simplex vertices (step 2) of fractions `ts` (arrays) in the
+    cell of lower corner node `corner`: the fractions sorted descending, with their axes'
+    strides, by a sorting network (elementwise; the order of equal fractions does not matter,
+    the vertex between them weighs 0)."""
     ts, steps = list(ts), list(strides)
     for i, j in NETWORKS[len(ts)]:
         exchange = (steps[j] - steps[i]) * (ts[i] < ts[j])  # by arithmetic: 2x numpy's where
         ts[i], ts[j] = xp.maximum(ts[i], ts[j]), xp.minimum(ts[i], ts[j])
         steps[i], steps[j] = steps[i] + exchange, steps[j] - exchange
-    return vertices(ts, steps)
+    return vertices(corner, ts, steps)
 
 
-def vertices(ts: list, steps: list) -> tuple[list, list]:
-    """(offsets, weights) of the simplex vertices of fractions `ts` sorted descending, with the
-    strides `steps` of their axes: v_0 = 0, v_p = v_{p−1} + steps[p−1]; 1 − t_0, t_0 − t_1, …,
-    t_{d−1}."""
-    offsets, weights, offset, previous = [0], [], 0, 1.0
+def vertices(corner, ts: list, steps: list) -> tuple[list, list]:
+    """(nodes, weights) of the simplex vertices of fractions `ts` sorted descending, with the
+    strides `steps` of their axes: v_0 = `corner`, v_p = v_{p−1} + steps[p−1]; 1 − t_0,
+    t_0 − t_1, …, t_{d−1}."""
+    nodes, weights, node, previous = [corner], [], corner, 1.0
     for t, step in zip(ts, steps):
-        offset = offset + step
-        offsets.append(offset)
+        node = node + step
+        nodes.append(node)
         weights.append(previous - t)
         previous = t
-    return offsets, weights + [previous]
+    return nodes, weights + [previous]
 
 
-def cell(xp, axis, xc, a0: float, inv_step, table=None):
-    """Cell i with axis[i] <= xc < axis[i+1] (i = n−2 at the last node) of clamped values: a
-    floor guess (on a uniform axis directly, else through the bucket `table` of `cell_guess`)
-    corrected by one comparison each way (exact), or bisection where `inv_step` is None."""
-    n = axis.shape[0]
+SMALL_AXIS = 4
+"""Axes of at most this many nodes are located by comparing with their inner nodes."""
+
+
+def cell(xp, axis, a: tuple, xc, inv_step, table=None):
+    """Cell i with a_i <= xc < a_{i+1} (i = n−2 at the last node) of values clamped to
+    [a_0, a_{n−1}] on sorted `axis` (its values `a` as Python floats): on a short axis
+    (`SMALL_AXIS`) the count of inner nodes a_k <= xc; else a floor guess (on a uniform axis
+    directly, else through the bucket `table` of `cell_guess`) corrected by one comparison each
+    way (exact), or bisection where `inv_step` is None. NaN: some valid cell."""
+    n = len(a)
+    if n <= SMALL_AXIS:  # two nodes: 0 (xc > a_1 never holds) per query, as a constant cell's
+        i = 0 + (xc >= a[1] if n > 2 else xc > a[1])  # width lets XLA divide by its reciprocal
+        for node in a[2:-1]:
+            i = i + (xc >= node)
+        return i
     if inv_step is None:
         return xp.clip(xp.searchsorted(axis, xc, side="right") - 1, 0, n - 2)
-    guess = xp.floor((xc - a0) * inv_step)
-    g = xp.where(guess == guess, guess, 0.0).astype(int)  # NaN: any cell
+    guess = xp.floor((xc - a[0]) * inv_step)  # >= 0: xc >= a_0; fmin takes NaN to the bound
     if table is not None:
-        g = xp.take(table, xp.clip(g, 0, table.shape[0] - 1))
-    g = xp.clip(g, 0, n - 2)
+        g = xp.take(table, xp.fmin(guess, table.shape[0] - 1).astype(int))
+    else:
+        g = xp.fmin(guess, n - 2).astype(int)
     g = g - (xc < xp.take(axis, g))
     return g + ((xc >= xp.take(axis, g + 1)) & (g < n - 2))
 
 
-def blend(xp, columns, index, offsets: list, weights: list, query, zero=()) -> list:
-    """The fields Σ_p w_p F[index + offset_p] of field-major `columns` (fields, nodes): one
-    gather per field and vertex, summed in vertex order (the fastest layout on numpy and on
-    XLA:CPU, where it is ~2.5x a gather of node rows; each field comes out contiguous). Each
+def blend(xp, columns, nodes: list, weights: list, query, zero=()) -> list:
+    """The fields Σ_p w_p F[v_p] of field-major `columns` (fields, nodes) at the vertices
+    `nodes`: one gather per field and vertex, summed in vertex order (the fastest layout on
+    numpy and on XLA:CPU, where it is ~2.5x a gather of node rows; each field comes out
+    contiguous). Each
     product is rounded before it is added (`xp.rounded`, given a `query` array), as numpy does.
     The fields `zero` (`SweepMeta.zero`: +0.0 at every node) are the number 0.0, what the sum
     gives them wherever the weights are finite (≥ +0.0, the first one's product +0.0): no
     gather (NaN weights come from NaN queries, which are INVALID whatever their fields)."""
-    vertices = [index + offset for offset in offsets]
     fields = []
     for k, column in enumerate(columns):
         if k in zero:
             fields.append(0.0)
             continue
-        total = xp.rounded(xp.take(column, vertices[0]) * weights[0], query)
-        for vertex, weight in zip(vertices[1:], weights[1:]):
+        total = xp.rounded(xp.take(column, nodes[0]) * weights[0], query)
+        for vertex, weight in zip(nodes[1:], weights[1:]):
             total += xp.rounded(xp.take(column, vertex) * weight, query)  # in place on numpy
         fields.append(total)
     return fields
@@ -241,5 +252,7 @@ def namespace(module, take, rounded=lambda product, query: product) -> types.Sim
     return xp
 
 
-NUMPY = namespace(np, np.take)
-"""numpy as the `xp` of `classify` (`Data.rows` field-major, as `load` gives it)."""
+NUMPY = namespace(np, np.ndarray.take)
+NUMPY.clip = (getattr(np, "_core", None) or np.core).umath.clip
+"""numpy as the `xp` of `classify` (`Data.rows` field-major, as `load` gives it; `clip` the
+ufunc itself: the loop of `np.clip` without its Python wrapper)."""

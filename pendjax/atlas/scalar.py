@@ -36,7 +36,8 @@ class ScalarSweep:
         self.meta = meta
         self._data = Data(axes=meta.axes, beta_r=meta.beta_r, cells=(None,) * len(meta.axes),
                           rows=[tuple(column) for column in data.rows.tolist()],
-                          error=tuple(data.error.tolist()))
+                          error=tuple(data.error.tolist()),
+                          widths=tuple(tuple(w.tolist()) for w in data.widths))
         self._programs: dict = {}
         self._lock = threading.Lock()
         nominal = dict(meta.nominal)
@@ -225,7 +226,7 @@ class _Trace:
     def take(self, values, index):
         return self.emit(f"{self.term(values)}[{self.term(index)}]")
 
-    def cell(self, axis, xc, a0, inv_step, table=None):
+    def cell(self, axis, a, xc, inv_step, table=None):
         """The cell of `rule`'s cell search, by bisection (the last node, NaN: the last cell)."""
         i = self.emit(f"_bisect({self.term(axis)}, {self.term(xc)}) - 1")
         return self.where(i > len(axis) - 2, len(axis) - 2, i)
@@ -236,8 +237,8 @@ class _Trace:
     def locate(self, *args):
         return rule.locate(self, *args)
 
-    def simplex(self, ts: list, strides: tuple):
-        return rule.sorted_simplex(self, ts, strides)
+    def simplex(self, corner, ts: list, strides: tuple):
+        return rule.sorted_simplex(self, corner, ts, strides)
 
-    def blend(self, columns, index, offsets: list, weights: list, query, zero=()) -> list:
-        return rule.blend(self, columns, index, offsets, weights, query, zero)
+    def blend(self, columns, nodes: list, weights: list, query, zero=()) -> list:
+        return rule.blend(self, columns, nodes, weights, query, zero)
