@@ -15,6 +15,7 @@ as they come, laid out up front from the sizes the options fix (`sizes`); the fi
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
@@ -414,9 +415,12 @@ def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
     if progress and tasks:  # the first chunks compile: minutes without a word otherwise
         print(f"pendjax: {compile_note()}", file=sys.stderr, flush=True)
     try:
-        _compute(spec, out, writer, bundle, tasks, executor, progress, tally)
-        if any(s.refine is not None for s in spec.sweeps):
-            _refine(spec, out, part, writer, bundle, base, executor, progress, tally)
+        with contextlib.ExitStack() as stack:  # one side process for every round: one compile
+            for runner in _runners(executor):
+                stack.enter_context(runner.held())
+            _compute(spec, out, writer, bundle, tasks, executor, progress, tally)
+            if any(s.refine is not None for s in spec.sweeps):
+                _refine(spec, out, part, writer, bundle, base, executor, progress, tally)
         path = writer.finish(out)
     except WorkerLost as err:
         raise store.AtlasError(f"{err}; the chunks written so far are kept: continue with "
@@ -428,10 +432,18 @@ def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
                        tally["delta_c"])
 
 
+def _runners(executor) -> list:
+    """The executors of `executor` (as `build_atlas` takes it) that can hold their workers
+    across streams (`held()`, `ProcessExecutor`), each once."""
+    runners = executor.values() if isinstance(executor, Mapping) else [executor]
+    return list({id(r): r for r in runners if hasattr(r, "held")}.values())
+
+
 def _refine(spec, out, part, writer, bundle, base, executor, progress, tally) -> None:
     """The rounds of the adaptive sweeps (`pendjax.atlas.rounds`): while one gets nodes, lay out
     its next round's blocks and compute their stable regions; then the δ_c of every block, in
-    one batch (so a side process compiles once), and each adaptive sweep merged into one group
+    one batch (in the side process of round 0, held by `_run`: its program compiled once), and
+    each adaptive sweep merged into one group
     in sorted node order. Each step depends on the stored data alone, so a resume goes on from
     where the file stands."""
     while new := rounds.next_round(spec, part, base):

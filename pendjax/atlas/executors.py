@@ -10,13 +10,15 @@ and `close()` stops whatever still runs. Executors know no job, no file and no b
   caller asks for the next result (a stop, Ctrl-C or SIGTERM, ends it between two of JAX's calls;
   a thread left computing would hold up, or crash, the interpreter's exit).
 - `ProcessExecutor`: one spawned side process (`worker.call`: one CPU device, the same bits),
-  every chunk queued at the start. It dies with this process however that ends
-  (`_side_process_init`); one that dies first raises `WorkerLost`.
+  every chunk queued at the start; inside `held()` one process serves every stream (a build's
+  rounds). It dies with this process however that ends (`_side_process_init`); one that dies
+  first raises `WorkerLost`.
 - `cluster.DaskExecutor`: the workers of a Dask cluster (`worker.call` too).
 """
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import sys
 from collections.abc import Callable, Iterable, Iterator
@@ -149,7 +151,30 @@ class Submitted:
 
 class ProcessExecutor:
     """Runs the chunks in one spawned side process (`worker.call`), all queued at the start; the
-    process starts with `imap` and ends with its stream."""
+    process starts with `imap` and ends with its stream, or, inside `held()`, serves every
+    stream opened there and ends when it closes (so its programs compile once). `started`
+    counts the side processes it started."""
+
+    def __init__(self):
+        self._pool, self._stopping, self._held, self.started = None, None, False, 0
+
+    @contextlib.contextmanager
+    def held(self):
+        """Keep one side process for every `imap` inside; end it on leaving."""
+        self._held = True
+        try:
+            yield self
+        finally:
+            self._held = False
+            self._end(running=False)
+
+    def _end(self, running: bool) -> None:
+        if self._pool is None:
+            return
+        if running:  # do not wait for the chunk it computes: it ends itself
+            self._stopping.set()
+        pool, self._pool = self._pool, None
+        pool.shutdown(wait=True, cancel_futures=True)
 
     def imap(self, fn: Callable, bundle: str, tasks: Iterable) -> Results:
         import multiprocessing
@@ -157,22 +182,26 @@ class ProcessExecutor:
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
         from concurrent.futures.process import BrokenProcessPool
 
-        context = multiprocessing.get_context("spawn")
-        stopping = context.Event()
-        # not multiprocessing.Pool: it waits forever for the task of a worker that died
-        pool = ProcessPoolExecutor(1, context, _side_process_init, (os.getpid(), stopping))
+        if self._pool is None:
+            context = multiprocessing.get_context("spawn")
+            self._stopping = context.Event()
+            # not multiprocessing.Pool: it waits forever for the task of a worker that died
+            self._pool = ProcessPoolExecutor(1, context, _side_process_init,
+                                             (os.getpid(), self._stopping))
+            self.started += 1
+        pool = self._pool
         tasks = list(tasks)
 
         def result(future):
             try:
                 return future.result()
             except BrokenProcessPool:
+                self._end(running=False)  # a later stream starts a fresh one
                 raise WorkerLost("the side process ended abruptly (killed, or crashed)") from None
 
         def stop(running):
-            if running:  # do not wait for the chunk it computes: it ends itself
-                stopping.set()
-            pool.shutdown(wait=True, cancel_futures=True)
+            if running or not self._held:
+                self._end(running)
 
         return Submitted(tasks, max(1, len(tasks)),
                          lambda task: pool.submit(worker.call, fn, bundle, task),
