@@ -256,3 +256,31 @@ def test_the_side_process_computes_every_rounds_delta_c_and_compiles_once(tmp_pa
         assert atlas["slip"].axis("slip_f").size == 3
     atlas_build.build_atlas(spec, tmp_path / "here.h5", progress=False)
     assert_same_contents(tmp_path / "side.h5", tmp_path / "here.h5")
+
+
+def test_check_classifier_measures_cells_with_the_specs_nodes():
+    """scripts/check_classifier.py: one cell along a refined axis is the spacing of the
+    round-0 nodes at the query, the same as for the plain sweep on those nodes."""
+    import importlib.util
+    from types import SimpleNamespace
+
+    path = ROOT / "scripts" / "check_classifier.py"
+    loader = importlib.util.spec_from_file_location("check_classifier", path)
+    cc = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(cc)
+    refined = np.array([-0.1, -0.05, 0.0, 0.05, 0.075, 0.1])
+    meta = SimpleNamespace(varying=("vx", "load_shift"), axes=[np.array([15.0, 25.0, 35.0]),
+                                                             refined],
+                           r_step=0.05, beta_r=np.array([-0.5, -0.4]))
+    sweep = SimpleNamespace(refinement={"node_round": {"load_shift": [0, 1, 0, 1, 2, 0]}})
+    base = cc.base_axes(sweep, meta)
+    np.testing.assert_array_equal(base[1], [-0.1, 0.0, 0.1])
+    np.testing.assert_array_equal(base[0], [15.0, 25.0, 35.0])
+    q = {"r": np.zeros(3), "vx": np.array([16.0, 30.0, 35.0]),
+         "load_shift": np.array([-0.07, 0.06, 0.09])}
+    step = cc.steps(meta, base, q)
+    np.testing.assert_allclose(step["load_shift"], [0.1, 0.1, 0.1])   # not 0.05, 0.025, 0.025
+    np.testing.assert_allclose(step["vx"], [10.0, 10.0, 10.0])
+    plain = cc.base_axes(SimpleNamespace(refinement=None), meta)
+    np.testing.assert_array_equal(plain[1], refined)                  # a plain sweep: every node
+    np.testing.assert_allclose(cc.steps(meta, plain, q)["load_shift"], [0.05, 0.025, 0.025])
