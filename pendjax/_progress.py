@@ -56,13 +56,14 @@ def progress_bar(total: int | None, enabled: bool = False, desc: str = "", unit:
 
 def compile_note() -> str:
     """A line for the silent minutes before the first result: the programs compile, or load from
-    the persistent compilation cache (`pendjax.cache.cache_dir()`) when it holds any program (a
-    cache that holds none, or no cache, is cold)."""
+    the persistent compilation cache (`pendjax.cache.cache_dir()`) when it holds any file (a
+    program; its lock is hidden, its `traces/` a folder): an empty cache, or none, is cold."""
     from .cache import cache_dir
 
     path = cache_dir()
     if path is None:
         return "compiling (the compilation cache is off: this takes a minute or more every run)"
-    if not any(path.glob("*-cache")):
+    if not path.is_dir() or not any(p.is_file() and not p.name.startswith(".")
+                                    for p in path.iterdir()):
         return "compiling (a first run with a cold cache takes a minute or more)"
     return "compiling, or loading from the compilation cache"

@@ -94,8 +94,14 @@ def date_unread_entries(path: pathlib.Path, timeout: float | None = None) -> Non
     `filelock.Timeout`."""
     import filelock
 
+    from ._jaxinternals import cache_layout
+
     timeout = LOCK_TIMEOUT_S if timeout is None else timeout
     path.mkdir(parents=True, exist_ok=True)
+    layout = cache_layout()
+    if layout is None:  # this JAX names its files otherwise: the bound is off (said once)
+        return
+    entry_suffix, atime_suffix = layout
     lock = filelock.FileLock(path / ".lockfile")
     try:
         lock.acquire(timeout=min(LOCK_NOTICE_S, timeout))
@@ -104,8 +110,8 @@ def date_unread_entries(path: pathlib.Path, timeout: float | None = None) -> Non
                      "%.0f s more)", lock.lock_file, max(0.0, timeout - LOCK_NOTICE_S))
         lock.acquire(timeout=max(0.0, timeout - LOCK_NOTICE_S))
     try:
-        for entry in path.glob("*-cache"):
-            stamp = entry.with_name(entry.name.removesuffix("-cache") + "-atime")
+        for entry in path.glob(f"*{entry_suffix}"):
+            stamp = entry.with_name(entry.name.removesuffix(entry_suffix) + atime_suffix)
             if not stamp.exists():
                 stamp.write_bytes(entry.stat().st_mtime_ns.to_bytes(8, "little"))
     finally:
@@ -177,7 +183,11 @@ def enable_compilation_cache() -> pathlib.Path | None:
                      "caches (set PENDJAX_CACHE_DIR to a private directory, or to off)", path, reason)
         return None
     jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_compilation_cache_max_size", bound)
+    # JAX's bound needs every entry's access time (`date_unread_entries`), so it stays off
+    # where this JAX does not name its files as `cache_layout` reads them
+    from ._jaxinternals import cache_layout
+
+    jax.config.update("jax_compilation_cache_max_size", -1 if cache_layout() is None else bound)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     from . import tracestore
@@ -197,8 +207,10 @@ def use_host_cores() -> int:
     """Ask JAX for one CPU device per core (`os.cpu_count()`), if its backends have not started
     yet and no device count was chosen; returns the number of CPU devices JAX will use."""
     import jax
-    from jax._src import xla_bridge
 
-    if not xla_bridge.backends_are_initialized() and jax.config.jax_num_cpu_devices < 0:
-        jax.config.update("jax_num_cpu_devices", max(1, os.cpu_count() or 1))
+    if jax.config.jax_num_cpu_devices < 0:
+        try:
+            jax.config.update("jax_num_cpu_devices", max(1, os.cpu_count() or 1))
+        except RuntimeError:  # JAX refuses it once its backends have started: they keep theirs
+            pass
     return max(1, jax.config.jax_num_cpu_devices)

@@ -17,7 +17,8 @@ own tire or model class, say) and outside the program's declared `sources` is ne
 (one log line per program and class, at INFO level) and runs as plain `jax.jit`; JAX's own
 compilation cache, keyed by the compiled program itself, still serves it. Calls under a
 transformation (`grad`, `vmap`, an outer `jit`) and calls while no store is enabled are plain
-`jax.jit` calls.
+`jax.jit` calls, as are all calls under a JAX without the internal the key reads (JAX's trace
+configuration, `pendjax._jaxinternals.trace_context`: one warning line says so).
 
 A stored file is signed (HMAC-SHA256 over its key and contents) with a random key kept private
 to the user (`key_path()`, mode 0600), and its contents are unpickled only once the signature
@@ -45,6 +46,7 @@ import numpy as np
 from jax import export as jax_export  # a submodule `import jax` alone loads only in newer JAX
 from jax.sharding import PartitionSpec as P
 
+from ._jaxinternals import trace_context
 from ._validate import is_traced
 
 _store: pathlib.Path | None = None
@@ -188,14 +190,6 @@ def source_hash() -> str:
     return digest.hexdigest()
 
 
-def _context() -> tuple:
-    """JAX's trace-affecting configuration (what `jax.jit` keys its own traces by)."""
-    from jax._src import config
-
-    # its axis environment prints with its address; outside transformations it is empty
-    return tuple(type(v).__name__ if _ADDRESS in repr(v) else v for v in config.trace_context())
-
-
 def _environment(context: tuple) -> str:
     import equinox
     import jaxlib
@@ -211,7 +205,7 @@ differ in every process."""
 
 
 def _aval(leaf):
-    aval = jax.api_util.shaped_abstractify(leaf)
+    aval = jax.typeof(leaf)
     return aval.shape, str(aval.dtype), aval.weak_type
 
 
@@ -288,11 +282,12 @@ class StoredProgram:
         if _store is None:
             return self.jitted(*args, **static)
         leaves, tree = jax.tree_util.tree_flatten(args)
-        if is_traced(leaves):
+        context = None if is_traced(leaves) else trace_context()
+        if context is None:  # under a transformation, or this JAX lacks the internal (store off)
             return self.jitted(*args, **static)
         avals = tuple(_aval(leaf) for leaf in leaves)
         static = tuple(sorted(static.items()))
-        key = (_context(), tree, avals, static)
+        key = (context, tree, avals, static)
         entry = self._calls.get(key)
         if entry is None:
             entry = self._calls[key] = self._load(tree, avals, static, key[0])
@@ -315,7 +310,9 @@ class StoredProgram:
     def _key(self, tree, avals, static, context):
         """(path, key text) of a call (see `path`), or None where it is not stored: its key
         would hold an address, or a definition the key does not cover (`foreign`)."""
-        context = _context() if context is None else context
+        context = trace_context() if context is None else context
+        if context is None:
+            return None
         foreign = self.foreign(tree, static)
         if foreign is not None:
             if foreign not in self._refused:
