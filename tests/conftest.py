@@ -31,3 +31,13 @@ os.environ["JAX_COMPILATION_CACHE_DIR"] = _INHERITED_CACHE or str(
     pathlib.Path(__file__).resolve().parents[1] / ".jax_cache")
 os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(cache.max_bytes())
 cache.date_unread_entries(pathlib.Path(os.environ["JAX_COMPILATION_CACHE_DIR"]))
+
+
+def pytest_xdist_make_scheduler(config, log):
+    """`--dist loadfile` with the heaviest work units first (`suite_order.heavy_first`); None in
+    another mode (xdist's own scheduler)."""
+    if config.getvalue("dist") != "loadfile":
+        return None
+    import suite_order
+
+    return suite_order.heavy_first(config, log)

@@ -5,6 +5,8 @@ so each test file runs on its own and a change to one test file cannot break ano
 import ast
 import pathlib
 
+import pytest
+
 TESTS = pathlib.Path(__file__).resolve().parent
 
 
@@ -45,3 +47,44 @@ def test_the_scan_finds_every_form_of_import(tmp_path):
 
 def test_no_test_module_imports_another():
     assert cross_test_imports(TESTS) == []
+
+
+def test_the_heavy_units_exist_and_go_out_first():
+    """Each HEAVY_FIRST unit names a test file or a test of the suite, and the scheduler hands
+    them out heaviest first (then the other files in xdist's order), one notebook run a unit."""
+    pytest.importorskip("xdist")
+    import suite_order
+
+    root = TESTS.parent
+    for unit in suite_order.HEAVY_FIRST:
+        path, _, test = unit.partition("::")
+        assert (root / path).is_file(), unit
+        name, _, param = test.partition("[")
+        assert not name or f"def {name}(" in (root / path).read_text(encoding="utf-8"), unit
+        assert not param or (root / "notebooks" / f"{param.rstrip(']')}.py").is_file(), unit
+
+    class Node:
+        sent: list = []
+
+        def send_runtest_some(self, indexes):
+            self.sent.append(indexes)
+
+    heavy = suite_order.HEAVY_FIRST
+    collection = ["tests/test_a.py::x", heavy[3] + "::y", "tests/test_notebooks.py::z",
+                  heavy[0], heavy[3] + "::w", heavy[1] + "::v"]
+    class Config:  # two workers
+        option = None
+
+        def getvalue(self, name):
+            return {"tx": ["2*popen"], "dist": "loadfile"}[name]
+
+    sched = suite_order.heavy_first(Config(), None)
+    sched.collection, node = collection, Node()
+    sched.registered_collections[node] = collection
+    for nodeid in collection:
+        sched.workqueue.setdefault(sched._split_scope(nodeid), {})[nodeid] = False
+    assert list(sched.workqueue) == ["tests/test_a.py", heavy[3], "tests/test_notebooks.py",
+                                     heavy[0], heavy[1]]
+    while sched.workqueue:
+        sched._assign_work_unit(node)
+    assert Node.sent == [[3], [5], [1, 4], [0], [2]]
