@@ -3,7 +3,9 @@ closed orbit is found (return map, period, amplitude), on a field whose cycles a
 a stable focus inside an unstable cycle of radius a inside a stable cycle of radius b (the
 Bautin-type normal form ρ' = −k ρ (ρ² − a²)(ρ² − b²), θ' = ω, in window-scaled coordinates)."""
 
-import equinox as eqx
+import functools
+
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -26,17 +28,18 @@ A, B, OMEGA = 0.15, 0.3, 2 * np.pi / 1.5
 
 class Rings(AbstractModel):
     """u = β_r, w = r/3: ρ' = −k ρ (ρ² − a²)(ρ² − b²), θ' = ω (a stable focus at 0, an unstable
-    cycle ρ = a, a stable cycle ρ = b of period 2π/ω; `damped`: ρ' = −ε ρ instead, a weakly
-    damped focus and no cycle)."""
+    cycle ρ = a, a stable cycle ρ = b of period 2π/ω; `damped` > 0: ρ' = −ε ρ instead, a weakly
+    damped focus and no cycle). `damped` is a number, not a static field, so both fields run the
+    same compiled programs."""
 
     k: float = 50.0
-    damped: bool = eqx.field(static=True, default=False)
+    damped: float = 0.0
     eps: float = 0.005
 
     def rhs(self, x, cond, math=EXACT):
         u, w = x[..., 0], x[..., 1] / 3.0
         q = u * u + w * w
-        g = -self.eps if self.damped else -self.k * (q - A ** 2) * (q - B ** 2)
+        g = jnp.where(self.damped > 0, -self.eps, -self.k * (q - A ** 2) * (q - B ** 2))
         return jnp.stack([g * u - OMEGA * w, 3.0 * (g * w + OMEGA * u)], axis=-1)
 
     def equilibrium_curve(self, beta_r, cond, math=EXACT):
@@ -53,8 +56,15 @@ def _rho():
 
 def _detect(model, x0, scale=2):
     cert = certify(model, pj.Condition(), OPTIONS).certificates
-    return cycles.detect_one(model, pj.Condition(), cert, jnp.asarray(x0, jnp.float64),
-                             box=GRID.escape_box(), widths=GRID.widths, scale=scale, math=EXACT)
+    return _detect_compiled(model, cert, jnp.asarray(x0, jnp.float64), scale=scale)
+
+
+@functools.partial(jax.jit, static_argnames="scale")
+def _detect_compiled(model, cert, x0, *, scale):
+    """`cycles.detect_one` compiled once per `scale` (run eagerly, each call compiles its loops
+    afresh)."""
+    return cycles.detect_one(model, pj.Condition(), cert, x0, box=GRID.escape_box(),
+                             widths=GRID.widths, scale=scale, math=EXACT)
 
 
 @pytest.mark.slow
@@ -82,7 +92,7 @@ def test_the_detected_cycle_has_the_known_period_amplitude_and_centre():
 
 def test_a_weakly_damped_focus_is_no_cycle():
     # ρ shrinks by e^{-2π ε/ω} ≈ 0.8 % a turn: the return map does not close
-    cycle = _detect(Rings(damped=True), [0.3, 0.3], scale=1)
+    cycle = _detect(Rings(damped=1.0), [0.3, 0.3], scale=1)
     assert not bool(cycle.found) and np.isnan(float(cycle.period))
 
 
