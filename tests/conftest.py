@@ -14,6 +14,9 @@ would compile the δ_c program afresh for every build, where this process compil
 
 import os
 import pathlib
+import shutil
+
+import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ["PENDJAX_CACHE_DIR"] = "off"
@@ -27,8 +30,8 @@ from pendjax import cache  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_num_cpu_devices", 2)
 
-os.environ["JAX_COMPILATION_CACHE_DIR"] = _INHERITED_CACHE or str(
-    pathlib.Path(__file__).resolve().parents[1] / ".jax_cache")
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+os.environ["JAX_COMPILATION_CACHE_DIR"] = _INHERITED_CACHE or str(ROOT / ".jax_cache")
 os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(cache.max_bytes())
 cache.date_unread_entries(pathlib.Path(os.environ["JAX_COMPILATION_CACHE_DIR"]))
 
@@ -41,3 +44,22 @@ def pytest_xdist_make_scheduler(config, log):
     import suite_order
 
     return suite_order.heavy_first(config, log)
+
+
+@pytest.fixture(scope="session")
+def tiny_build(tmp_path_factory):
+    """atlas/tiny.toml built once per worker, in this process: (its build report, the file).
+    Never written to; a test module takes its own copy (`tiny_copy`). `suite_order` keeps the
+    modules that use it on one worker."""
+    from pendjax.atlas import build as atlas_build
+
+    out = tmp_path_factory.mktemp("tiny-session") / "tiny.h5"
+    return atlas_build.build_atlas(ROOT / "atlas" / "tiny.toml", out, progress=False), out
+
+
+@pytest.fixture(scope="module")
+def tiny_copy(tiny_build, tmp_path_factory):
+    """A copy of `tiny_build`'s file for one test module, in a folder of its own."""
+    out = tmp_path_factory.mktemp("tiny") / "tiny.h5"
+    shutil.copyfile(tiny_build[1], out)
+    return out

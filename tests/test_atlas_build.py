@@ -47,11 +47,10 @@ def cli(env, *args):
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    out = tmp_path_factory.mktemp("build") / "tiny.h5"
-    report = atlas_build.build_atlas(TINY, out, progress=False)
-    assert report.path == out and report.conditions == 4 + 3
-    return out
+def tiny(tiny_build, tiny_copy):
+    report, built = tiny_build  # atlas/tiny.toml built in this process (tests/conftest.py)
+    assert report.path == built and report.conditions == 4 + 3
+    return tiny_copy
 
 
 @pytest.fixture(scope="module")

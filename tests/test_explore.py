@@ -23,7 +23,6 @@ import numpy as np
 import pytest
 
 import browser
-from pendjax.atlas import build as atlas_build
 from pendjax.explore import nodes, page as explore_page
 from pendjax.atlas.lookup import Lookup
 from pendjax.cli import main
@@ -38,10 +37,8 @@ TIMINGS: dict = {}
 
 
 @pytest.fixture(scope="module")
-def atlas(tmp_path_factory):
-    out = tmp_path_factory.mktemp("explore") / "tiny.h5"
-    atlas_build.build_atlas(TINY, out, progress=False)
-    return out
+def atlas(tiny_copy):
+    return tiny_copy  # atlas/tiny.toml built in this process (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")

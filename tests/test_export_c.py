@@ -60,13 +60,8 @@ def test_the_compiled_export_answers_as_lookup(kind, tmp_path):
 
 @needs_cc
 @pytest.mark.slow
-def test_the_tiny_atlas_exports_with_its_answers(tmp_path):
-    from helpers import ROOT
-    from pendjax.atlas import build_atlas
-
-    atlas = tmp_path / "tiny.h5"
-    build_atlas(ROOT / "atlas" / "tiny.toml", atlas, progress=False)
-    check(atlas, tmp_path, 2000, seed=7, optimise=("-O2",))
+def test_the_tiny_atlas_exports_with_its_answers(tiny_copy, tmp_path):
+    check(tiny_copy, tmp_path, 2000, seed=7, optimise=("-O2",))  # atlas/tiny.toml, tests/conftest.py
 
 
 @needs_cc

@@ -50,13 +50,15 @@ def test_no_test_module_imports_another():
 
 
 def test_the_heavy_units_exist_and_go_out_first():
-    """Each HEAVY_FIRST unit names a test file or a test of the suite, and the scheduler hands
-    them out heaviest first (then the other files in xdist's order), one notebook run a unit."""
+    """Each HEAVY_FIRST unit names a group, a test file or a test of the suite, and the scheduler
+    hands them out heaviest first (then the other files in xdist's order), one notebook run a
+    unit, a group's files one unit."""
     pytest.importorskip("xdist")
     import suite_order
 
     root = TESTS.parent
-    for unit in suite_order.HEAVY_FIRST:
+    assert all((root / path).is_file() for path in suite_order.GROUPS)
+    for unit in set(suite_order.HEAVY_FIRST) - set(suite_order.GROUPS.values()):
         path, _, test = unit.partition("::")
         assert (root / path).is_file(), unit
         name, _, param = test.partition("[")
@@ -69,9 +71,9 @@ def test_the_heavy_units_exist_and_go_out_first():
         def send_runtest_some(self, indexes):
             self.sent.append(indexes)
 
-    heavy = suite_order.HEAVY_FIRST
+    heavy, (grouped, group) = suite_order.HEAVY_FIRST, next(iter(suite_order.GROUPS.items()))
     collection = ["tests/test_a.py::x", heavy[3] + "::y", "tests/test_notebooks.py::z",
-                  heavy[0], heavy[3] + "::w", heavy[1] + "::v"]
+                  heavy[1], heavy[3] + "::w", heavy[2] + "::v", grouped + "::u"]
     class Config:  # two workers
         option = None
 
@@ -84,7 +86,8 @@ def test_the_heavy_units_exist_and_go_out_first():
     for nodeid in collection:
         sched.workqueue.setdefault(sched._split_scope(nodeid), {})[nodeid] = False
     assert list(sched.workqueue) == ["tests/test_a.py", heavy[3], "tests/test_notebooks.py",
-                                     heavy[0], heavy[1]]
+                                     heavy[1], heavy[2], group]
+    assert heavy[0] == group
     while sched.workqueue:
         sched._assign_work_unit(node)
-    assert Node.sent == [[3], [5], [1, 4], [0], [2]]
+    assert Node.sent == [[6], [3], [5], [1, 4], [0], [2]]
