@@ -1,6 +1,6 @@
 """Shared test fixtures: reference vehicle A (tests/data/reference_vehicle_A.json), spec texts
 (`TINY`: atlas/tiny.toml, `FAULT`: the fault suite's build, `BASE` + `SWEEP`: a car and one
-sweep), and atlases written directly (`write_atlas`: no region program compiled) with analytic or random surfaces:
+sweep, `tir_car_spec`: a car on a .tir tire), and atlases written directly (`write_atlas`: no region program compiled) with analytic or random surfaces:
 the linear `surfaces` of `SPEC`'s sweeps (`write_synthetic`), random intervals (`write_random`),
 several intervals per column (`INTERVALS_SPEC`, `interval_columns`)."""
 
@@ -81,6 +81,37 @@ FAULT = (TINY.replace("num = 32", "num = 16").replace("chunk = 2", "chunk = 1")
          .replace("delta = [0.0, 0.04]", "delta = [-0.04, 0.0, 0.04]"))
 """atlas/tiny.toml on a 16 x 16 grid, without δ_c, in chunks of one condition: five chunks
 (three steering conditions, two tied slip ones)."""
+
+
+def tir_car_spec(title: str = "a .tir car", description: str = "its steering") -> str:
+    """The Explorer (`ford_explorer`) with its front tire from `front.tir` beside the spec, on a
+    16 × 16 grid in float64, chunks of two, no δ_c, one steering sweep of two conditions, under
+    `title` and with `description` on the atlas and the sweep (TOML literal strings: no "'").
+    One compiled build for every text: tests/suite_order.py keeps its users on one worker."""
+    return f"""
+title = '{title}'
+description = '{description}'
+
+[vehicle]
+preset = "ford_explorer"
+
+[tires.front]
+tir = "front.tir"
+side = "left"
+
+[grid]
+beta_r = {{ start = -0.5, stop = 0.5, num = 16 }}
+r = {{ start = -1.5, stop = 1.5, num = 16 }}
+
+[numerics]
+dtype = "float64"
+chunk = 2
+critical = false
+
+[sweep.delta]
+description = '{description}'
+delta = [0.0, 0.04]
+"""
 
 BASE = """
 [vehicle]

@@ -8,7 +8,7 @@ import pytest
 
 from pendjax.atlas.spec import AXES, SpecError, load_spec, parse_spec
 from pendjax.conventions import NOMINAL
-from helpers import BASE, SWEEP
+from helpers import BASE, SWEEP, tir_car_spec
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -198,10 +198,7 @@ def test_an_atlas_builds_from_a_tir_spec_and_records_its_tire_file(tmp_path, mon
 
     from pendjax.atlas import build_atlas
 
-    text = TIR_SPEC.replace("vx = [20.0, 30.0]", "vx = [25.0]") + (
-        "\n[grid]\nbeta_r = { start = -0.5, stop = 0.5, num = 8 }\nr = { start = -1.5, stop = 1.5, num = 8 }\n"
-        "\n[numerics]\ncritical = false\n")
-    path = _tir_spec(tmp_path, text)
+    path = _tir_spec(tmp_path, tir_car_spec())  # test_explore_hostile's build: compiled once
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)

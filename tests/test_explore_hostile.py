@@ -20,6 +20,7 @@ import sys
 import pytest
 
 import browser
+from helpers import tir_car_spec
 from pendjax.atlas import build as atlas_build
 from pendjax.explore import figures, nodes, page as explore_page
 from pendjax.atlas.errors import AtlasError
@@ -36,30 +37,7 @@ HOSTILE = ('</script><script>window.__pwned=1</script><img src=x onerror="window
 
 FILE_NAME = '<img src=x onerror="window.__pwned=1">.h5'
 
-SPEC = f"""
-title = '{HOSTILE}'
-description = '{HOSTILE}'
-
-[vehicle]
-preset = "ford_explorer"
-
-[tires.front]
-tir = "front.tir"
-side = "left"
-
-[grid]
-beta_r = {{ start = -0.5, stop = 0.5, num = 16 }}
-r = {{ start = -1.5, stop = 1.5, num = 16 }}
-
-[numerics]
-dtype = "float64"
-chunk = 2
-critical = false
-
-[sweep.delta]
-description = '{HOSTILE}'
-delta = [0.0, 0.04]
-"""
+SPEC = tir_car_spec(HOSTILE, HOSTILE)
 
 
 @pytest.fixture(scope="module")
