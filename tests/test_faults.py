@@ -95,10 +95,14 @@ KILLS = [
 
 @pytest.fixture(scope="module")
 def killed(ref, env, tmp_path_factory):
-    """Point → the folder of a build of `ref` killed there (the builds run three at a time)."""
+    """Point → the folder of a build of `ref` killed there. The one killed once its file is
+    complete runs first, alone: it compiles every program of the build into the processes'
+    shared cache, from which the others, three at a time, load them."""
     folders = {point: tmp_path_factory.mktemp(point.replace(":", "-")) for point, *_ in KILLS}
+    killed_at(env, ref[0], folders["complete:1"] / "a.h5", "complete:1")
     with concurrent.futures.ThreadPoolExecutor(3) as pool:
-        list(pool.map(lambda p: killed_at(env, ref[0], folders[p] / "a.h5", p), folders))
+        list(pool.map(lambda p: killed_at(env, ref[0], folders[p] / "a.h5", p),
+                      [p for p in folders if p != "complete:1"]))
     return folders
 
 
