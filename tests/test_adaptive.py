@@ -169,7 +169,8 @@ ADAPTIVE = (TINY.replace("num = 32", "num = 16").replace("chunk = 2", "chunk = 1
             .replace('delta = [0.0, 0.04]', 'delta = [0.0, 0.06]\n\n[sweep.delta.refine]\n'
                      'axes = ["delta"]\ntolerance = 0.001\nmax_nodes = 2'))
 """atlas/tiny.toml on a 16 × 16 grid without δ_c, chunks of one condition, its steering sweep
-adaptive along δ: round 1 adds 0.03, round 2 one more node (the budget is 2)."""
+adaptive along δ: round 1 adds 0.03, round 2 one more node (the budget is 2). The programs of
+`helpers.FAULT`'s build: tests/suite_order.py runs test_faults beside this file, compiling them once."""
 
 
 @pytest.fixture(scope="module")
