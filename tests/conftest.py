@@ -36,6 +36,7 @@ os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(cache.max_bytes())
 cache.date_unread_entries(pathlib.Path(os.environ["JAX_COMPILATION_CACHE_DIR"]))
 
 
+@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist, where it is installed
 def pytest_xdist_make_scheduler(config, log):
     """`--dist loadfile` with the heaviest work units first (`suite_order.heavy_first`); None in
     another mode (xdist's own scheduler)."""
