@@ -253,6 +253,11 @@ def _help(axis: cv.Axis) -> str:
     return text.replace("%", "%%")
 
 
+def _param(text: str):
+    from .atlas.paxes import flag  # (path, value) of --param PATH=X
+    return flag(text)
+
+
 def add_query(sub) -> None:
     p = sub.add_parser("query", help="classify states (STABLE / UNSTABLE_REGION_EXISTS / "
                        "NO_STABLE_REGION) from an atlas",
@@ -272,6 +277,8 @@ def add_query(sub) -> None:
     for name in QUERY_ARGS:
         p.add_argument("--" + name.replace("_", "-"), dest=name, type=_finite, default=None,
                        metavar="X", help=_help(cv.AXES[name]))
+    p.add_argument("--param", action="append", default=[], metavar="PATH=X", type=_param,
+                   help="a parameter axis's value, e.g. tires.rear.mu=0.8 (repeatable)")
     p.add_argument("--csv", type=pathlib.Path, default=None, metavar="SAMPLES",
                    help="classify every row of this CSV file instead of one query (UTF-8, a "
                    "byte-order mark allowed; an empty or 'nan' cell is a missing value, labelled "
@@ -317,7 +324,7 @@ def run_query(args) -> int:
     if args.out is not None:
         _output(args.out, "--out", args.file, args.csv)
     lookup = Lookup.open(args.file)
-    opts = dict(group=args.group, out_of_range=args.out_of_range)
+    opts = dict(group=args.group, out_of_range=args.out_of_range, params=dict(args.param) or None)
     try:
         if args.csv is None:
             q = {k: v * scale[k] for k, v in flags.items()}
@@ -338,7 +345,7 @@ def run_query(args) -> int:
             print(f"pendjax: note: {args.csv}: column(s) {', '.join(unread)} are not query "
                   "arguments; passed through unread", file=sys.stderr)
         answer = lookup.classify(**{c: values[c] * scale[c] for c in values}, **opts)
-    except ValueError as err:
+    except (ValueError, TypeError) as err:  # TypeError: a parameter path the atlas has not
         raise CliError(str(err)) from None
     condition = {k: v.tolist() for k, v in answer.condition.items()}
     moved = {k: v.tolist() for k, v in answer.moved.items()}

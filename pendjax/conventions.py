@@ -97,6 +97,18 @@ BETA_LIMIT = 1.5
 """|β_r| cap of every escape box, rad (keeps tan β_r finite)."""
 
 
+TIRES = "tires"
+"""The prefix of the tire fields' parameter paths (`tires.front.mu` names a model's `front.mu`;
+`pendjax.parampath`)."""
+
+
+def canonical_path(path: str) -> str:
+    """The stored spelling of a model parameter path: `front.X`/`rear.X` as `tires.front.X`/
+    `tires.rear.X`; any other path unchanged (`pendjax.parampath.canonical`)."""
+    head = path.split(".", 1)[0]
+    return f"{TIRES}.{path}" if head in ("front", "rear") else path
+
+
 def load_shift_limits(lf, lr):
     """(lo, hi) of the load shift ΔF a vehicle accepts: (−l_f/l, l_r/l), the shifts that would
     unload the rear or the front axle completely (open bounds; arrays broadcast)."""

@@ -1,8 +1,11 @@
-"""Scalar parameters of a model named by their attribute path: `"rear.mu"`, `"vehicle.lf"`, ...
+"""Scalar parameters of a model named by their path: `"tires.rear.mu"`, `"vehicle.lf"`, ...
 
-A *path* is the dotted chain of attribute names from the model to one floating leaf, the names
-`pendjax.sensitivity.sensitivity_table` prints: `vehicle.m`, `front.B`, `rear.mu_s`,
-`rear.load.mu_dfz` (a Magic Formula's `MF52Load`), `rear.sigma0y` (LuGre). Only fields that hold
+A *path* is the dotted chain of attribute names from the model to one floating leaf, the tire
+fields `front` and `rear` written under `tires` as a spec's tables are (`tires.front.B`): the
+names `pendjax.sensitivity.sensitivity_table` prints and an atlas stores: `vehicle.m`,
+`tires.front.B`, `tires.rear.mu_s`, `tires.rear.load.mu_dfz` (a Magic Formula's `MF52Load`),
+`tires.rear.sigma0y` (LuGre). The bare attribute path (`"rear.mu"`) is accepted as input too
+(`canonical` turns it into the stored spelling). Only fields that hold
 a number are parameters: static fields (`MagicFormula.mf_slips`), sub-models and optional fields
 left at `None` are not. The scaling factors of a .tir file are folded into the coefficients when
 the file is read (`pendjax.tires.mf_from_tir`), so they are not leaves: vary the coefficient
@@ -25,11 +28,20 @@ import jax
 import numpy as np
 
 from ._validate import PHYSICAL_BOUNDS, is_traced
-from .conventions import Axis
+from .conventions import TIRES, Axis, canonical_path
 from .params import VEHICLE_QUANTITIES, Vehicle
 
 _OWNERS = {"vehicle": "vehicle", "front": "front tire", "rear": "rear tire"}
-"""First path component → the words of its long name (others: the component itself)."""
+"""First attribute of a path → the words of its long name (others: the attribute itself)."""
+
+canonical = canonical_path
+"""The stored spelling of a parameter path (`tires.rear.mu` for `rear.mu`; others unchanged)."""
+
+
+def _attributes(path: str) -> str:
+    """The model's attribute path of a parameter path (`tires.rear.mu` → `rear.mu`)."""
+    prefix = TIRES + "."
+    return path[len(prefix):] if path.startswith(prefix) else path
 
 
 def _is_number(value) -> bool:
@@ -42,8 +54,9 @@ def _is_number(value) -> bool:
 
 
 def path_name(keypath) -> str:
-    """The dotted name ("rear.mu") of a `jax.tree_util` key path: attribute names, dict keys and
-    sequence indices joined by "." (the names `parameter_paths` and `sensitivity_table` use)."""
+    """The dotted name ("tires.rear.mu") of a `jax.tree_util` key path: attribute names, dict
+    keys and sequence indices joined by ".", a tire field under `tires` (`canonical`; the names
+    `parameter_paths` and `sensitivity_table` use)."""
     parts = []
     for k in keypath:
         for attr in ("name", "key", "idx"):
@@ -52,7 +65,7 @@ def path_name(keypath) -> str:
                 break
         else:
             parts.append(str(k))
-    return ".".join(parts)
+    return canonical(".".join(parts))
 
 
 def parameter_paths(model) -> tuple[str, ...]:
@@ -64,13 +77,14 @@ def parameter_paths(model) -> tuple[str, ...]:
 def _resolve(model, path: str):
     """(owner module, field name) of `path` in `model`; ValueError naming the valid paths."""
     if not isinstance(path, str) or not path:
-        raise TypeError(f"a parameter path must be a non-empty string like 'rear.mu', got {path!r}")
-    *head, name = path.split(".")
+        raise TypeError("a parameter path must be a non-empty string like 'tires.rear.mu', got "
+                        f"{path!r}")
+    *head, name = _attributes(path).split(".")
     owner = model
     for part in head:
         owner = getattr(owner, part, None) if isinstance(owner, eqx.Module) else None
     valid = parameter_paths(model)
-    if path not in valid:
+    if canonical(path) not in valid:
         hint = ""
         if isinstance(owner, eqx.Module) and getattr(owner, name, 0) is None:
             hint = f" ({path} is None in this model: set it where the tire is made)"
@@ -116,7 +130,7 @@ def _tied(key) -> tuple:
 
 def _owner_of(model, path: str):
     obj = model
-    for part in path.split(".")[:-1]:
+    for part in _attributes(path).split(".")[:-1]:
         obj = getattr(obj, part)
     return obj
 
@@ -129,15 +143,16 @@ def _quantities(owner) -> dict:
 
 
 def parameter_axis(model, path: str) -> Axis:
-    """The parameter `path` of `model` as an `Axis`: `name` the path, the quantity's `symbol`,
-    `units` and physical range (`PHYSICAL_BOUNDS`), and `long_name` "<owner>: <quantity>
+    """The parameter `path` of `model` as an `Axis`: `name` the path (`canonical`), the
+    quantity's `symbol`, `units` and physical range (`PHYSICAL_BOUNDS`), and `long_name` "<owner>: <quantity>
     (<field>)", e.g. `rear tire: friction coefficient (mu)`. Where the owner records no
     quantity for the field, the symbol is the field's name, the units are "unknown" and the
     range is unbounded."""
     owner, name = _resolve(model, path)
-    head = path.split(".")
+    head = _attributes(path).split(".")
     where = " ".join([_OWNERS.get(head[0], head[0])] + head[1:-1])
     quantity = _quantities(owner).get(name)
+    path = canonical(path)
     if quantity is None:
         return Axis(path, name, "unknown", f"{where}: {type(owner).__name__}.{name}")
     bound = PHYSICAL_BOUNDS[quantity]
@@ -148,7 +163,7 @@ def parameter_axis(model, path: str) -> Axis:
 def parameter_box(model, over: dict) -> dict:
     """`over` ({path: (lo, hi)}, a key may be a tuple of paths tied to one value) checked: known
     paths, finite lo ≤ hi inside each parameter's physical range; returns {key: (lo, hi)} as
-    floats. ValueError naming the key and the value."""
+    floats, each path `canonical`. ValueError naming the key and the value."""
     if not isinstance(over, dict) or not over:
         raise ValueError(f"over must be a non-empty dict {{path: (lo, hi)}}, got {over!r}")
     out = {}
@@ -165,6 +180,7 @@ def parameter_box(model, over: dict) -> dict:
                 if not axis.contains(v):
                     raise ValueError(f"over[{key!r}] = {bounds!r}: {v!r} is outside the physical "
                                      f"range of {axis.long_name}, {axis.allowed}")
-        out[key] = (lo, hi)
+        tied = tuple(canonical(p) for p in _tied(key))
+        out[tied if isinstance(key, tuple) else tied[0]] = (lo, hi)
     return out
 

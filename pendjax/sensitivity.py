@@ -147,8 +147,9 @@ def _leaves_with_names(tree, prefix):
 def sensitivity_table(sens: Sensitivity, *, sort: bool = True) -> list[Row]:
     """The `Sensitivity` as rows (name, p, ∂y/∂p, elasticity), one per scalar parameter.
 
-    Names are attribute paths: `vehicle.lf`, `front.mu_s`, `rear.sigma0y`, ... for the model and
-    `cond.vx`, ... for the condition. `sort`: by |elasticity|, largest first (NaN last).
+    Names are parameter paths (`pendjax.parampath`): `vehicle.lf`, `tires.front.mu_s`,
+    `tires.rear.sigma0y`, ... for the model and `cond.vx`, ... for the condition. `sort`: by
+    |elasticity|, largest first (NaN last).
     """
     dyn, _ = eqx.partition(sens.model, eqx.is_inexact_array)
     rows = []

@@ -78,9 +78,9 @@ def open_quietly(path, **kwargs) -> None:
 
 def test_the_good_file_reads_with_its_attributes_checked(good, capsys):
     with store.open_atlas(good) as atlas:
-        assert atlas.complete and atlas.format_version == 6 and atlas.attributes_checked
+        assert atlas.complete and atlas.format_version == 7 and atlas.attributes_checked
     assert main(["atlas", "info", str(good)]) == 0
-    assert "pendjax-atlas v6, complete" in capsys.readouterr().out
+    assert "pendjax-atlas v7, complete" in capsys.readouterr().out
 
 
 # -- memory from a crafted file (declared sizes against what is stored) ------------------------------

@@ -76,7 +76,7 @@ def test_xarray_opens_each_sweep_with_named_dimensions_and_units(fake_atlas):
     np.testing.assert_array_equal(ds.eq_kind.attrs["flag_values"], [0, 1, 2, NO_SLOT])
     root = xr.open_dataset(path, engine="h5netcdf")
     assert root.attrs["format"] == store.FORMAT and root.attrs["complete"] == 1
-    assert root.attrs["format_version"] == store.FORMAT_VERSION == 6
+    assert root.attrs["format_version"] == store.FORMAT_VERSION == 7
 
 
 def test_xarray_datatree_shows_documented_decoded_variables_and_the_model(fake_atlas):
@@ -332,12 +332,12 @@ def test_format_v1_file_classifies_identically(tmp_path):
 
 
 def test_newer_format_version_is_refused(tmp_path, fake_atlas):
-    newer = tmp_path / "v7.h5"
+    newer = tmp_path / "v8.h5"
     newer.write_bytes(fake_atlas[0].read_bytes())
     with h5py.File(newer, "r+") as f:
-        f.attrs["format_version"] = 7
-    with pytest.raises(store.AtlasError, match=r"format version 7 is not supported by this pendjax "
-                       r"\(reads versions 1 to 6\)"):
+        f.attrs["format_version"] = 8
+    with pytest.raises(store.AtlasError, match=r"format version 8 is not supported by this pendjax "
+                       r"\(reads versions 1 to 7\)"):
         store.open_atlas(newer)
 
 

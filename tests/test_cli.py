@@ -53,7 +53,7 @@ def test_info_json_describes_the_atlas_as_lookup_sees_it(synthetic, capsys):
     info = json.loads(capsys.readouterr().out)
     lookup = Lookup.open(synthetic)
     assert info["schema"] == "pendjax-atlas-info/1" and info["file"] == str(synthetic)
-    assert info["format"] == "pendjax-atlas" and info["format_version"] == 6
+    assert info["format"] == "pendjax-atlas" and info["format_version"] == 7
     assert info["complete"] is True and info["conditions_written"] == info["conditions_total"]
     assert [s["name"] for s in info["sweeps"]] == list(lookup.groups)
     for s in info["sweeps"]:

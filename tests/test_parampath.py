@@ -49,8 +49,8 @@ def test_a_concrete_value_is_checked_by_its_owner():
 
 
 def test_bad_paths_name_the_path_and_the_valid_ones():
-    with pytest.raises(ValueError, match=r"unknown model parameter 'tires.rear.mu'.*rear\.mu"):
-        P.get_parameter(model_a(), "tires.rear.mu")
+    with pytest.raises(ValueError, match=r"unknown model parameter 'tire.rear.mu'.*tires\.rear\.mu"):
+        P.get_parameter(model_a(), "tire.rear.mu")
     with pytest.raises(ValueError, match=r"'front.C_s'.*None in this model"):
         P.set_parameter(LUGRE, "front.C_s", 10.0)
     with pytest.raises(ValueError, match="unknown model parameter 'rear'"):
@@ -60,9 +60,9 @@ def test_bad_paths_name_the_path_and_the_valid_ones():
 
 
 def test_axes_carry_units_long_names_and_ranges():
-    mu = P.parameter_axis(model_a(), "rear.mu")
+    mu = P.parameter_axis(model_a(), "tires.rear.mu")
     assert (mu.name, mu.symbol, mu.units, mu.long_name) == (
-        "rear.mu", "μ", "1", "rear tire: friction coefficient (mu)")
+        "tires.rear.mu", "μ", "1", "rear tire: friction coefficient (mu)")
     assert mu.allowed == "in (0, 5]"
     assert P.parameter_axis(model_a(), "vehicle.lf").units == "m"
     assert P.parameter_axis(LUGRE, "rear.sigma0y").units == "1/m"
@@ -74,11 +74,11 @@ def test_axes_carry_units_long_names_and_ranges():
 
 
 def test_boxes_are_checked_against_the_physical_range():
-    assert P.parameter_box(model_a(), {"rear.mu": (0.5, 1)}) == {"rear.mu": (0.5, 1.0)}
+    assert P.parameter_box(model_a(), {"rear.mu": (0.5, 1)}) == {"tires.rear.mu": (0.5, 1.0)}
     with pytest.raises(ValueError, match=r"over\['rear.mu'\].*-0.5 is outside.*in \(0, 5\]"):
         P.parameter_box(model_a(), {"rear.mu": (-0.5, 1.0)})
     tied = ("front.mu", "rear.mu")
-    assert P.parameter_box(model_a(), {tied: (0.5, 1.0)}) == {tied: (0.5, 1.0)}
+    assert P.parameter_box(model_a(), {tied: (0.5, 1.0)}) == {("tires.front.mu", "tires.rear.mu"): (0.5, 1.0)}
     road = P.set_parameters(model_a(), {tied: 0.6})
     assert road.front.mu == road.rear.mu == 0.6
     with pytest.raises(ValueError, match=r"unknown model parameter 'rear.nu'"):
@@ -87,3 +87,15 @@ def test_boxes_are_checked_against_the_physical_range():
         P.parameter_box(model_a(), {"rear.mu": 0.5})
     with pytest.raises(ValueError, match="non-empty dict"):
         P.parameter_box(model_a(), {})
+
+
+def test_the_canonical_spelling_names_the_tires_under_tires():
+    model = model_a()
+    assert "tires.rear.mu" in P.parameter_paths(model) and "vehicle.lf" in P.parameter_paths(model)
+    assert not any(p.startswith(("front.", "rear.")) for p in P.parameter_paths(model))
+    assert P.canonical("rear.mu") == "tires.rear.mu" and P.canonical("vehicle.lf") == "vehicle.lf"
+    wet = P.set_parameter(model, "tires.rear.mu", 0.5)
+    assert wet.rear.mu == 0.5 and P.get_parameter(wet, "rear.mu") == 0.5   # the alias
+    assert P.parameter_axis(model, "rear.mu").name == "tires.rear.mu"
+    with pytest.raises(ValueError, match=r"unknown model parameter 'tires.rear.nu'.*tires.rear.mu"):
+        P.get_parameter(model, "tires.rear.nu")

@@ -106,7 +106,7 @@ def test_forward_and_reverse_mode_agree():
 
 def _euler_sum(sens):
     e = {r.name: r.elasticity for r in S.sensitivity_table(sens)}
-    return e["cond.vx"] + 2 * (e["front.mu"] + e["rear.mu"]), e
+    return e["cond.vx"] + 2 * (e["tires.front.mu"] + e["tires.rear.mu"]), e
 
 
 @pytest.mark.parametrize("quantity,cond,degree", [(SADDLE_R, COND_STEERED, 1.0), (STABLE_R, COND_STEERED, 1.0),
@@ -135,7 +135,7 @@ def test_table_names_every_parameter_and_sorts_by_elasticity():
     sens = S.sensitivity(DELTA_C, model_a(), COND)
     rows = S.sensitivity_table(sens)
     names = [r.name for r in rows]
-    assert set(names) >= {"vehicle.lf", "vehicle.Iz", "front.B", "rear.mu", "cond.vx", "cond.load_shift"}
+    assert set(names) >= {"vehicle.lf", "vehicle.Iz", "tires.front.B", "tires.rear.mu", "cond.vx", "cond.load_shift"}
     finite = [abs(r.elasticity) for r in rows if np.isfinite(r.elasticity)]
     assert finite == sorted(finite, reverse=True)
     by = {r.name: r for r in rows}
@@ -144,7 +144,7 @@ def test_table_names_every_parameter_and_sorts_by_elasticity():
     assert by["cond.vx"].value == 25.0
     np.testing.assert_allclose(by["cond.vx"].elasticity,
                                by["cond.vx"].gradient * 25.0 / float(sens.value), rtol=1e-12)
-    assert "rear.mu" in S.format_table(sens, top=3)
+    assert "tires.rear.mu" in S.format_table(sens, top=3)
 
 
 def test_batched_conditions_are_refused():

@@ -96,7 +96,7 @@ def test_to_xarray_decodes_labels_kinds_and_masks(opened, synthetic):
 def test_to_xarray_of_every_sweep_is_a_datatree(opened, synthetic):
     tree = opened.to_xarray()
     assert isinstance(tree, xr.DataTree) and set(tree.children) == {"vx", "slip", "full"}
-    assert tree.attrs["format"] == store.FORMAT and tree.attrs["format_version"] == 6
+    assert tree.attrs["format"] == store.FORMAT and tree.attrs["format_version"] == 7
     assert "slip_r" in tree["slip"].coords and tree["slip"].slip_r.dims == ("slip_f",)
     one = Lookup.open(synthetic, group="slip")
     assert set(one.to_xarray().children) == {"slip"}

@@ -72,7 +72,8 @@ class _Answered:
         meta, beta_r, cond, nominal = self._where
         given = dict(zip(CONDITION_NAMES, cond)) if isinstance(cond, tuple) else cond
         condition, moved = _used(self)
-        unit = lambda name: "" if cv.AXES[name].units == "1" else f" {cv.AXES[name].units}"
+        unit = lambda name: ("" if name not in cv.AXES or cv.AXES[name].units == "1"
+                             else f" {cv.AXES[name].units}")  # a parameter: no unit here
         at = [f"{k} {v:.6g}{unit(k)}" + (" (nominal)" if k in nominal else "")
               for k, v in condition.items()]
         b0, b1 = meta.beta_r[0], meta.beta_r[-1]
@@ -132,7 +133,7 @@ def used_condition(meta: SweepMeta, beta_r, cond: dict, label) -> tuple[dict, di
     (b_lo, b_hi) = meta.state_limits[0]
     b = np.asarray(beta_r, np.float64)
     far = {"beta_r": (b, (b < b_lo) | (b > b_hi))}
-    for name in CONDITION_NAMES:
+    for name in meta.names:
         lead = ties.get(name, name)
         if lead in meta.varying:
             a = meta.axes[meta.varying.index(lead)]

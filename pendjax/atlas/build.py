@@ -25,12 +25,13 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from . import rounds, store
+from . import paxes, rounds, store
 from .. import budget
 from .. import conventions as cv
 from .._outputs import same_file
 from .executors import Executor, InProcessExecutor, ProcessExecutor, Results, WorkerLost, merged
 from .spec import AtlasSpec, Sweep, load_spec, spec_from_bundle
+from ..parampath import parameter_axis, set_parameters
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -70,19 +71,22 @@ class BuildReport:
 # -- layout and chunking -----------------------------------------------------------------------------
 
 
-def _axis(name: str, values, along=None) -> store.Axis:
-    axis = cv.AXES[name]
+def _axis(name: str, values, along=None, model=None) -> store.Axis:
+    """The stored axis `name`: a condition axis, `beta_r`, `r`, or a parameter path of `model`
+    (its units and long name from `parampath.parameter_axis`)."""
+    axis = cv.AXES[name] if name in cv.AXES else parameter_axis(model, name)
     return store.Axis(name, np.asarray(values), axis.units, axis.long_name, along)
 
 
 def layouts(spec: AtlasSpec, slots: int) -> list[store.GroupLayout]:
     """The HDF5 group layout of every sweep (`slots`: equilibrium slots per condition)."""
     beta_r, r = spec.grid.axes()
+    model = spec.model() if any(s.paths for s in spec.sweeps) else None
     return [
         store.GroupLayout(
             name=s.name,
-            dims=tuple(_axis(d, s.values[d]) for d in s.dims),
-            tied=tuple(_axis(f, s.values[f], along=lead) for f, lead in s.ties.items()),
+            dims=tuple(_axis(d, s.values[d], model=model) for d in s.dims),
+            tied=tuple(_axis(f, s.values[f], lead, model) for f, lead in s.ties.items()),
             beta_r=_axis("beta_r", beta_r), r=_axis("r", r), slots=slots,
             dtype=np.dtype(spec.numerics.dtype).str, critical=spec.numerics.critical,
             description=s.description,
@@ -91,10 +95,19 @@ def layouts(spec: AtlasSpec, slots: int) -> list[store.GroupLayout]:
     ]
 
 
+def job_dims(sweep: Sweep, job: str) -> tuple[str, ...]:
+    """The dimensions of a job's conditions: the sweep's, less `delta` for the δ_c job."""
+    return sweep.dims if job == "region" else tuple(d for d in sweep.dims if d != "delta")
+
+
 def job_shape(sweep: Sweep, job: str) -> tuple[int, ...]:
-    if job == "region":
-        return sweep.shape
-    return tuple(n for d, n in zip(sweep.dims, sweep.shape) if d != "delta")
+    return tuple(n for d, n in zip(sweep.dims, sweep.shape) if d in job_dims(sweep, job))
+
+
+def job_chunks(sweep: Sweep, job: str, chunk: int) -> tuple[int, int]:
+    """(conditions per parameter value, conditions per chunk) of a job (`paxes.chunks`)."""
+    block = paxes.block(sweep, job_dims(sweep, job), job_shape(sweep, job))
+    return block, paxes.chunk_size(sweep, chunk, block)
 
 
 def jobs(spec: AtlasSpec) -> tuple[str, ...]:
@@ -105,19 +118,20 @@ def chunk_tasks(spec: AtlasSpec, pending=None, sweeps=None, only=None) -> list[T
     """All chunks, or those holding a pending index (`pending(sweep, job)` → flat indices): the
     first chunk of every job first (with the δ_c job in a side process their programs compile
     side by side), then the others job by job, sweep by sweep. `sweeps`: the groups (default:
-    the spec's sweeps; a stage group's tasks carry its nodes); `only`: the jobs (default all)."""
-    size = spec.numerics.chunk
+    the spec's sweeps; a stage group's tasks carry its nodes); `only`: the jobs (default all).
+    A sweep with parameter axes has its chunks cut inside each parameter value (`job_chunks`)."""
     own = {id(s) for s in spec.sweeps}
     out = []
     for job in only or jobs(spec):
         for s in spec.sweeps if sweeps is None else sweeps:
             axes = None if id(s) in own else tuple((d, s.values[d]) for d in s.dims)
             n = int(np.prod(job_shape(s, job)))
-            todo = None if pending is None else np.unique(pending(s.name, job) // size)
-            for k in range(-(-n // size)):
+            block, size = job_chunks(s, job, spec.numerics.chunk)
+            todo = None if pending is None else np.unique(
+                paxes.chunk_of(pending(s.name, job), block, size))
+            for k, index in enumerate(paxes.chunks(n, block, size)):
                 if todo is not None and k not in todo:
                     continue
-                index = np.arange(k * size, min(n, (k + 1) * size))
                 padded = np.concatenate([index, np.full(size - index.size, index[-1])])
                 out.append(Task(s.name, job, padded, index.size, axes))
     firsts = [next(i for i, t in enumerate(out) if t.job == job) for job in jobs(spec)
@@ -137,6 +151,7 @@ def prepared(bundle: str):
 
 
 def _conditions(spec: AtlasSpec, task: Task):
+    """(the chunk's `Condition`, {parameter path: its one value in the chunk, as a 0-d array})."""
     from ..params import Condition
 
     import jax.numpy as jnp
@@ -144,17 +159,19 @@ def _conditions(spec: AtlasSpec, task: Task):
     sweep = spec.sweep(task.sweep) if task.axes is None else rounds.stage_sweep(
         spec.sweep(task.sweep.split(".")[0]), task.sweep, dict(task.axes))
     if task.job == "region":
-        values = sweep.conditions(task.index)
+        flat = task.index
     else:  # the reduced grid: every dim but delta
-        dims = [d for d in sweep.dims if d != "delta"]
         idx = np.unravel_index(task.index, job_shape(sweep, task.job))
         full = np.zeros((len(sweep.dims), task.index.size), dtype=int)
-        for d, i in zip(dims, idx):
+        for d, i in zip(job_dims(sweep, task.job), idx):
             full[sweep.dims.index(d)] = i
-        values = sweep.conditions(np.ravel_multi_index(tuple(full), sweep.shape))
+        flat = np.ravel_multi_index(tuple(full), sweep.shape)
+    values = sweep.conditions(flat)
+    if task.job != "region":
         values["delta"] = np.zeros_like(values["delta"])
     dtype = jnp.dtype(spec.numerics.dtype)
-    return Condition(**{k: jnp.asarray(v, dtype=dtype) for k, v in values.items()})
+    params = {p: jnp.asarray(v[0], dtype=dtype) for p, v in sweep.parameters(flat).items()}
+    return Condition(**{k: jnp.asarray(v, dtype=dtype) for k, v in values.items()}), params
 
 
 def _region_arrays(spec: AtlasSpec, model, cond) -> dict[str, np.ndarray]:
@@ -217,7 +234,8 @@ def run_task(bundle: str, task: Task) -> dict[str, np.ndarray]:
     """Compute one chunk of the spec `bundle` (`AtlasSpec.bundle()`): variable name → array with
     one leading entry per real condition."""
     spec, model = prepared(bundle)
-    cond = _conditions(spec, task)
+    cond, params = _conditions(spec, task)
+    model = set_parameters(model, params)  # traced leaves: every value runs the same programs
     fn = _region_arrays if task.job == "region" else _critical_arrays
     return {k: np.asarray(v)[: task.size] for k, v in fn(spec, model, cond).items()}
 

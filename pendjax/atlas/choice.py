@@ -36,7 +36,10 @@ def choose(xp, metas: dict[str, SweepMeta], beta_r, r, cond: dict, group: str | 
     tried = []
     for meta in sorted(metas.values(), key=lambda m: len(m.varying)):
         filled, nominal = fill_nominal(meta, cond)
-        ok = inside(xp, meta, beta_r, r, filled) | nan
+        try:
+            ok = inside(xp, meta, beta_r, r, filled) | nan
+        except ValueError:  # it varies a parameter the query does not give: it cannot answer
+            ok = False
         count, size = (int(ok), 1) if isinstance(ok, bool) else (int(np.count_nonzero(ok)), ok.size)
         if count == size:
             return meta.name, filled, nominal
@@ -59,7 +62,10 @@ def why_not(meta: SweepMeta, beta_r, r, cond: dict, nominal: tuple[str, ...]) ->
     """Why sweep `meta` does not hold the queries (`outside_message`), naming the axes that were
     omitted and taken at the nominal value."""
     taken = f" ({', '.join(nominal)} omitted: at the nominal value)" if nominal else ""
-    return outside_message(meta, beta_r, r, cond) + taken
+    try:
+        return outside_message(meta, beta_r, r, cond) + taken
+    except ValueError as err:  # a parameter axis it varies is not given (no nominal value)
+        return str(err)
 
 
 def refusal(reasons: list[str]) -> str:
@@ -68,11 +74,12 @@ def refusal(reasons: list[str]) -> str:
 
 
 def fill_nominal(meta: SweepMeta, cond: dict) -> tuple[dict, tuple[str, ...]]:
-    """(`cond` with each omitted axis that `meta` varies set to the nominal value, those axes)."""
-    missing = tuple(d for d in meta.varying if cond.get(d) is None)
+    """(`cond` with each omitted axis that `meta` varies set to the nominal value, those axes; a
+    parameter axis has no nominal value and stays omitted)."""
+    nominal = dict(meta.nominal)
+    missing = tuple(d for d in meta.varying if cond.get(d) is None and d in nominal)
     if not missing:
         return cond, ()
-    nominal = dict(meta.nominal)
     return {**cond, **{d: nominal[d] for d in missing}}, missing
 
 

@@ -182,7 +182,11 @@ SKIPPED = ("done", "critical_done")
 atlas, the only kind `Atlas` and `Lookup` open)."""
 
 
-def _attrs(name: str) -> dict:
+def _attrs(name: str, sweep=None) -> dict:
+    """`units` and `long_name` of an axis: a condition or state axis's own, a parameter axis's
+    as `sweep` stores them."""
+    if name not in cv.AXES:
+        return {"units": sweep.units(name), "long_name": sweep.long_name(name)}
     axis = cv.AXES[name]
     return {"units": axis.units, "long_name": axis.long_name}
 
@@ -191,7 +195,8 @@ def sweep_dataset(sweep, decode: bool = True):
     """One sweep (`pendjax.atlas.store.SweepData`) as an `xarray.Dataset`, read into memory.
 
     Dims and coordinates as in the file (`xarray.open_dataset(path, engine="h5netcdf",
-    group=NAME)` shows the same): every condition axis (size 1 where the sweep holds it fixed;
+    group=NAME)` shows the same): every parameter axis (a dotted path, `tires.rear.mu`, with the
+    units and long name stored), every condition axis (size 1 where the sweep holds it fixed;
     `ds.squeeze()` drops those), a tied axis as a coordinate along its leader, `beta_r`, `r`,
     `slot`, `eig`, `interval`; every coordinate and variable with `units` and `long_name`. The
     variables are the file's but `done`/`critical_done` (`SKIPPED`), in the current format
@@ -201,9 +206,9 @@ def sweep_dataset(sweep, decode: bool = True):
     """
     xr = _xarray.require_xarray()
     dims = sweep.dims
-    coords = {d: xr.Variable((d,), sweep.axis(d), _attrs(d)) for d in (*dims, "beta_r", "r")}
+    coords = {d: xr.Variable((d,), sweep.axis(d), _attrs(d, sweep)) for d in (*dims, "beta_r", "r")}
     for follower, lead in sweep.ties.items():
-        coords[follower] = xr.Variable((lead,), sweep.axis(follower), _attrs(follower))
+        coords[follower] = xr.Variable((lead,), sweep.axis(follower), _attrs(follower, sweep))
     slots = sweep.axis("slot").size
     index = {"slot": slots, "eig": 2, "interval": sweep.intervals, "side": store.SIDE_COUNT}
     for name, n in index.items():

@@ -21,13 +21,15 @@ JSON_VERSION = 1
 
 
 def nodes(s) -> list[dict[str, float]]:
-    """The condition (name → value, SI; every one of `CONDITION_NAMES`, tied ones from their
-    leader's index) of each node of sweep `s`, in flat C order over `s.dims`."""
+    """The condition (name → value, SI; its parameter axes, format version 7, then every one of
+    `CONDITION_NAMES`, tied ones from their leader's index) of each node of sweep `s`, in flat C
+    order over `s.dims`."""
+    names = (*(d for d in (*s.dims, *s.ties) if "." in d), *CONDITION_NAMES)
     out = []
     for index in np.ndindex(s.shape):
         at = dict(zip(s.dims, index))
         cond = {}
-        for name in CONDITION_NAMES:
+        for name in names:
             lead = s.ties.get(name, name)
             cond[name] = float(s.axis(name)[at[lead]])
         out.append(cond)

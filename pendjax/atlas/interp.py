@@ -100,7 +100,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._validate import real
-from ..conventions import CONDITION_NAMES
+from ..conventions import CONDITION_NAMES, canonical_path
 from . import rule
 from .answers import Assessment as Assessment  # re-exported: tests/test_display.py imports them here
 from .answers import Classification as Classification
@@ -116,10 +116,10 @@ OUT_OF_RANGE = ("error", "clip", "nan")
 
 
 def _plan(meta: SweepMeta, mask: tuple) -> tuple:
-    """`_make_plan` of the axes given (`mask`: a truth per `CONDITION_NAMES`), cached on `meta`."""
+    """`_make_plan` of the axes given (`mask`: a truth per `SweepMeta.names`), cached on `meta`."""
     cache = meta.__dict__.setdefault("_plans", {})
     if mask not in cache:
-        cache[mask] = _make_plan(meta, {a for a, m in zip(CONDITION_NAMES, mask) if m})
+        cache[mask] = _make_plan(meta, {a for a, m in zip(meta.names, mask) if m})
     return cache[mask]
 
 
@@ -130,7 +130,7 @@ def _make_plan(meta: SweepMeta, given: set) -> tuple:
     if missing:
         raise ValueError(f"{missing[0]} is required: it varies in {meta.describe()}")
     ties, checks = dict(meta.ties), []
-    for name in CONDITION_NAMES:
+    for name in meta.names:
         if name in given and name not in meta.varying:
             lead = ties.get(name)
             lo, hi = meta.span(name)
@@ -145,18 +145,34 @@ def resolve(meta: SweepMeta, cond: dict) -> tuple:
 
     Raises `ValueError` for an omitted varying axis, `TypeError` for an unknown one.
     """
-    check_names(cond)
+    check_names(cond, meta)
     get = cond.get
-    checks = _plan(meta, tuple([get(a) is not None for a in CONDITION_NAMES]))
+    checks = _plan(meta, tuple([get(a) is not None for a in meta.names]))
     return [cond[d] for d in meta.varying], [(cond[name], *rest) for name, *rest in checks]
 
 
-def check_names(cond: dict) -> None:
-    """Raise `TypeError` naming any condition argument that is not a condition axis."""
-    if len(cond) > 5 or not cond.keys() <= _AXIS_SET:
-        unknown = sorted(set(cond) - _AXIS_SET)
+def check_names(cond: dict, meta: SweepMeta | None = None) -> None:
+    """Raise `TypeError` naming any condition argument that is not a condition axis (or a
+    parameter axis of the sweep `meta`)."""
+    allowed = _AXIS_SET if meta is None else frozenset(meta.names)
+    if len(cond) > len(allowed) or not cond.keys() <= allowed:
+        unknown = sorted(set(cond) - allowed)
+        where = "" if meta is None else f" of {meta.describe()}"
         raise TypeError(f"unknown condition argument(s) {', '.join(unknown)}; "
-                        f"expected {', '.join(CONDITION_NAMES)}")
+                        f"expected {', '.join(CONDITION_NAMES if meta is None else meta.names)}"
+                        f"{where}")
+
+
+def query_parameters(params) -> dict:
+    """The `params` argument of a query ({parameter path: value(s)}, None: none) with the paths
+    in their stored spelling (`conventions.canonical_path`); TypeError for anything but a dict
+    of string keys."""
+    if params is None:
+        return {}
+    if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
+        raise TypeError("params must be a dict {parameter path: value}, e.g. "
+                        f"{{'tires.rear.mu': 0.8}}, got {params!r}")
+    return {canonical_path(k): v for k, v in params.items()}
 
 
 def check_arguments(beta_r, r, cond: dict) -> None:
@@ -216,7 +232,7 @@ def outside_message(meta: SweepMeta, beta_r, r, cond: dict) -> str:
         if bad.any():
             return (f"{name} = {float(x[bad].flat[0]):.6g} is outside [{lo:.6g}, {hi:.6g}] of "
                     f"{meta.describe()}")
-    names = [n for n in CONDITION_NAMES if n in cond and cond[n] is not None and n not in meta.varying]
+    names = [n for n in meta.names if n in cond and cond[n] is not None and n not in meta.varying]
     for name, (y, index, value, tol) in zip(names, checks):
         target = np.broadcast_to(value if index is None else xs[index], shape)
         y = np.broadcast_to(y, shape)

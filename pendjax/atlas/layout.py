@@ -86,6 +86,13 @@ class SweepMeta:
         return v, v
 
     @functools.cached_property
+    def names(self) -> tuple[str, ...]:
+        """The condition arguments of a query: the five condition axes, then the sweep's
+        parameter axes (dotted paths, format version 7), varying, fixed and tied."""
+        dims = (*self.varying, *(d for d, _ in self.fixed), *(f for f, _ in self.ties))
+        return cv.CONDITION_NAMES + tuple(dict.fromkeys(d for d in dims if "." in d))
+
+    @functools.cached_property
     def beta_step(self) -> float | None:
         return _inverse_step(self.beta_r)
 

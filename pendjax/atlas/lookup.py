@@ -100,13 +100,18 @@ class Lookup(contents.SweepContents):
         return tuple(self.metas)
 
     def classify(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None, load_shift=None,
-                 group: str | None = None, out_of_range: str = "error") -> Classification:
+                 params: dict | None = None, group: str | None = None,
+                 out_of_range: str = "error") -> Classification:
         """Label and signed margin of states (β_r rad, r rad/s) at conditions (SI units).
 
         **Arguments:**
         - `beta_r`, `r`, and the condition axes `delta` (rad), `vx` (m/s), `slip_f`, `slip_r`,
           `load_shift` (fractions): arrays that broadcast together. An omitted axis takes the
           sweep's value where the sweep holds it fixed (or tied to another axis).
+        - `params`: {parameter path: value(s)} for an atlas with parameter axes
+          (`pendjax.atlas.paxes`), e.g. `{"tires.rear.mu": 0.8}` (the path as stored, or the
+          model's attribute path `"rear.mu"`); a parameter axis that a sweep varies must be
+          given (it has no nominal value), one it holds fixed may be omitted.
         - `group`: the sweep to use; default the one given to `open`, else chosen by coverage
           (`pendjax.atlas.choice.choose`): the first sweep (fewest varying axes first, then file
           order) that holds every query, an omitted axis that it varies taken at the atlas's
@@ -120,31 +125,39 @@ class Lookup(contents.SweepContents):
         `moved` and `nominal`, where it was computed (`pendjax.atlas.answers._Answered`).
         """
         label, margin, _, error, confident, where = self._answer(
-            beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group, out_of_range)
+            beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group, out_of_range, params)
         return answered(Classification(label, margin), where, error, confident)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None, load_shift=None,
-               group: str | None = None, out_of_range: str = "error") -> Assessment:
+               params: dict | None = None, group: str | None = None,
+               out_of_range: str = "error") -> Assessment:
         """`classify`, and the share (0..1) of the query's atlas column left UNDECIDED.
 
         **Returns:** `Assessment(label, margin, undecided)` (`undecided`: float64, NaN where
         INVALID; a float for a query of Python scalars).
         """
         *answer, error, confident, where = self._answer(
-            beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group, out_of_range)
+            beta_r, r, (delta, vx, slip_f, slip_r, load_shift), group, out_of_range, params)
         return answered(Assessment(*answer), where, error, confident)
 
-    def _answer(self, beta_r, r, values: tuple, group, out_of_range: str) -> tuple:
+    def _answer(self, beta_r, r, values: tuple, group, out_of_range: str, params=None) -> tuple:
         """(label, margin, undecided, error, confident, where: the arguments of
         `answers.answered`) of queries with the condition `values` in `CONDITION_NAMES` order
-        (None: omitted)."""
-        if not _is_scalar(beta_r, r, values):
-            cond = dict(zip(CONDITION_NAMES, values))
+        (None: omitted) and the parameter values `params` (which take the numpy path)."""
+        params = interp.query_parameters(params)
+        with_parameters = params or any(len(m.names) > len(CONDITION_NAMES)
+                                        for m in self.metas.values())
+        scalar = _is_scalar(beta_r, r, (*values, *params.values()))
+        if with_parameters or not scalar:  # the scalar path knows the conditions only
+            cond = {**dict(zip(CONDITION_NAMES, values)), **params}
             interp.check_arguments(beta_r, r, cond)
             name, cond, nominal = choice.choose(rule.NUMPY, self.metas, beta_r, r, cond,
                                                 group or self.group, out_of_range)
             meta = self.metas[name]
             answer = _batched(meta, self._data[name], beta_r, r, cond, out_of_range)
+            if scalar:  # Python numbers in, a Label and floats out, as on the scalar path
+                label, *rest = (x.item() for x in answer)
+                answer = (Label(label), *rest)
             return (*answer, (meta, beta_r, cond, nominal))
         sweep, values, nominal = self._scalar_sweep_for(beta_r, r, values, group, out_of_range)
         *answer, ok = sweep.answer(beta_r, r, values, out_of_range)

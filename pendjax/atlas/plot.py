@@ -55,16 +55,23 @@ def clip_marks(beta_r, param, r_lo, r_hi, clipped, r_window):
     return beta_r[j], param[p], np.where(top == 1, r_hi[p, j], r_lo[p, j]), top == 1
 
 
-def _label(name: str, also=()) -> str:
-    """Axis label "symbol [unit]" of axis `name`, with the symbols of the axes tied to it."""
-    sym = " = ".join(AXES[n].symbol for n in (name, *also))
-    return f"{sym} [{AXES[name].units}]"
+def _symbol(name: str) -> str:
+    """The symbol of a condition axis; a parameter axis is named by its path."""
+    return AXES[name].symbol if name in AXES else name
 
 
-def _value(name: str, value: float) -> str:
-    """"symbol = value unit" of a fixed axis."""
-    unit = "" if AXES[name].units == "1" else f" {AXES[name].units}"
-    return f"{AXES[name].symbol} = {value:.4g}{unit}"
+def _label(name: str, also=(), units: str | None = None) -> str:
+    """Axis label "symbol [unit]" of axis `name`, with the symbols of the axes tied to it
+    (`units`: a parameter axis's, as stored)."""
+    sym = " = ".join(_symbol(n) for n in (name, *also))
+    return f"{sym} [{AXES[name].units if units is None else units}]"
+
+
+def _value(name: str, value: float, units: str | None = None) -> str:
+    """"symbol = value unit" of a fixed axis (`units`: a parameter axis's, as stored)."""
+    units = AXES[name].units if units is None else units
+    unit = "" if units in ("1", "unknown") else f" {units}"
+    return f"{_symbol(name)} = {value:.4g}{unit}"
 
 
 def _lines(fig, beta_r, param, r_lo, r_hi, param_label, marks):
@@ -185,14 +192,15 @@ def plot_sweep(sweep, *, style: str = DEFAULT_STYLE):
     r_hi = np.squeeze(sweep.read("r_hi"), axis=squeeze)
     clipped = np.squeeze(sweep.read("edge_points"), axis=squeeze) > 0
     followers = tuple(f for f, lead in sweep.ties.items() if lead == axis)
-    fixed = [_value(d, sweep.axis(d)[0]) for d in sweep.dims if d != axis]
+    units = lambda d: None if d in AXES else sweep.units(d)
+    fixed = [_value(d, sweep.axis(d)[0], units(d)) for d in sweep.dims if d != axis]
     n_clipped = int(np.any(clipped, axis=-1).sum())
     clip = (f"; the window clips it at {n_clipped} of {clipped.shape[0]} (×)" if n_clipped else
             "; the window encloses it")
     title = f"Sweep '{sweep.name}': stable between r_lo and r_hi{clip}\n" + ", ".join(fixed)
     r = sweep.axis("r")
     return plot_surfaces(sweep.axis("beta_r"), sweep.axis(axis), r_lo, r_hi,
-                         param_label=_label(axis, followers), style=style, title=title,
+                         param_label=_label(axis, followers, units(axis)), style=style, title=title,
                          clipped=clipped, r_window=(float(r[0]), float(r[-1])))
 
 

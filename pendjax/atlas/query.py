@@ -190,7 +190,7 @@ class Atlas(contents.SweepContents):
         return self.metas
 
     def classify(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None,
-                 load_shift=None, group: str | None = None,
+                 load_shift=None, params: dict | None = None, group: str | None = None,
                  out_of_range: str = "error") -> Classification:
         """Label and signed margin of states (β_r rad, r rad/s) at conditions (SI units).
 
@@ -198,6 +198,10 @@ class Atlas(contents.SweepContents):
         - `beta_r`, `r`, and the condition axes `delta` (rad), `vx` (m/s), `slip_f`, `slip_r`,
           `load_shift` (fractions): arrays that broadcast together. An omitted axis takes the
           sweep's value where the sweep holds it fixed (or tied to another axis).
+        - `params`: {parameter path: value(s)} for an atlas with parameter axes
+          (`pendjax.atlas.paxes`), e.g. `{"tires.rear.mu": 0.8}` (the path as stored, or the
+          model's attribute path `"rear.mu"`); a parameter axis that a sweep varies must be
+          given (it has no nominal value), one it holds fixed may be omitted.
         - `group`: the sweep to use; default the one given to `open`, else chosen by coverage
           (`pendjax.atlas.choice.choose`: the first sweep, fewest varying axes first, that holds
           every query, an omitted axis it varies at the atlas's nominal value). Under
@@ -212,19 +216,21 @@ class Atlas(contents.SweepContents):
         JAX transformation also where it was computed (`sweep`, `condition`, `clipped`,
         `nominal`).
         """
-        cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
+        cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r,
+                "load_shift": load_shift, **interp.query_parameters(params)}
         label, margin, _, error, confident, where = self._answer(beta_r, r, cond, group,
                                                                  out_of_range, False)
         return answered(Classification(label, margin), where, error, confident)
 
     def assess(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None,
-               load_shift=None, group: str | None = None,
+               load_shift=None, params: dict | None = None, group: str | None = None,
                out_of_range: str = "error") -> Assessment:
         """`classify`, and the share (0..1) of the query's atlas column left UNDECIDED.
 
         **Returns:** `Assessment(label, margin, undecided)` (`undecided`: NaN where INVALID).
         """
-        cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r, "load_shift": load_shift}
+        cond = {"delta": delta, "vx": vx, "slip_f": slip_f, "slip_r": slip_r,
+                "load_shift": load_shift, **interp.query_parameters(params)}
         *answer, error, confident, where = self._answer(beta_r, r, cond, group, out_of_range, True)
         return answered(Assessment(*answer), where, error, confident)
 

@@ -26,7 +26,8 @@ from .. import conventions as cv
 from .. import presets
 from ..grid import StateGrid
 from ..options import RegionOptions
-from . import refinement
+from ..parampath import canonical
+from . import paxes, refinement
 from . import spec_values as sv
 from .errors import SpecError
 from .refinement import Refinement
@@ -116,11 +117,14 @@ class Sweep:
     """One named sweep: an outer product of the condition axes, stored as one HDF5 group.
 
     - `name`: the `[sweep.<name>]` table name (and the group name).
-    - `values`: axis name → 1-D float64 array, for all five axes (a tied axis holds its leader's).
-    - `ties`: follower → leader, for axes given as the name of another axis (`slip_r = "slip_f"`).
+    - `values`: axis name → 1-D float64 array, for all five axes and every parameter axis (a
+      tied axis holds its leader's).
+    - `ties`: follower → leader, for axes given as the name of another axis (`slip_r = "slip_f"`,
+      `"tires.front.mu" = "tires.rear.mu"`).
     - `description`: free text.
     - `refine`: the sweep's adaptive refinement (`pendjax.atlas.refinement.Refinement`, its
       `[sweep.<name>.refine]` table; None: the grid is the spec's); `values` are then round 0's.
+    - `paths`: the parameter axes (canonical paths, spec order; `pendjax.atlas.paxes`).
     """
 
     name: str
@@ -128,11 +132,13 @@ class Sweep:
     ties: Mapping[str, str]
     description: str = ""
     refine: Refinement | None = None
+    paths: tuple[str, ...] = ()
 
     @property
     def dims(self) -> tuple[str, ...]:
-        """The stored condition dimensions: the five axes less the tied followers."""
-        return tuple(a for a in AXES if a not in self.ties)
+        """The stored dimensions: the parameter axes, then the five condition axes, less the tied
+        followers."""
+        return tuple(a for a in (*self.paths, *AXES) if a not in self.ties)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -165,6 +171,13 @@ class Sweep:
             out[follower] = out[leader]
         return {a: out[a] for a in AXES}
 
+    def parameters(self, flat_index) -> dict[str, np.ndarray]:
+        """Parameter path → its values at the flat indices (tied paths included; {} without
+        parameter axes)."""
+        idx = np.unravel_index(np.asarray(flat_index), self.shape)
+        out = {d: self.values[d][i] for d, i in zip(self.dims, idx) if d in self.paths}
+        return {p: out[self.ties.get(p, p)] for p in self.paths}
+
 
 def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
     key = f"sweep.{name}"
@@ -172,8 +185,18 @@ def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
         raise SpecError(f"{key}: a sweep name must be letters, digits and '_' (not starting with a "
                         f"digit), got {name!r}")
     table = sv.table(table, key)
-    sv.known(table, key, AXES + ("description", "refine"))
+    params = paxes.parameter_entries(table, key, AXES + ("description", "refine"))
     values, ties = {}, {}
+    for path, raw in params.items():
+        if isinstance(raw, str):
+            ties[path] = canonical(raw)
+        else:
+            values[path] = axis_values(raw, f"{key}.{path}")
+    for follower, leader in [(f, lead) for f, lead in ties.items() if f in params]:
+        if leader not in values:
+            raise SpecError(f"{key}.{follower}: a parameter axis may be tied only to another "
+                            f"parameter axis of this sweep given by values, got {leader!r}")
+        values[follower] = values[leader]
     for axis in AXES:
         raw = table.get(axis, nominal[axis])
         if isinstance(raw, str):
@@ -181,7 +204,7 @@ def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
         else:
             values[axis] = condition_values(axis, raw, f"{key}.{axis}")
     tieable = AXES[1:]
-    for follower, leader in ties.items():
+    for follower, leader in [(f, lead) for f, lead in ties.items() if f not in params]:
         where = f"{key}.{follower}"
         if follower not in tieable or leader not in tieable:
             raise SpecError(f"{where}: an axis may be tied (given as the name of another axis) only "
@@ -194,14 +217,17 @@ def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
             raise SpecError(f"{where}: tied to {leader}, so {leader}'s values must also be "
                             f"{cv.AXES[follower].allowed} ({follower}), got "
                             f"{float(values[follower][bad][0])!r}")
-    values = {a: values[a] for a in AXES}
+    values = {a: values[a] for a in (*params, *AXES)}
     refine = None
+    if "refine" in table and params:
+        raise SpecError(f"{key}.refine: an adaptive sweep cannot have parameter axes "
+                        f"({', '.join(params)}) yet; refine a sweep of conditions only")
     if "refine" in table:
         varying = tuple(a for a in AXES if a not in ties and values[a].size > 1)
         refine = refinement.parse(table["refine"], f"{key}.refine", varying, ties)
     return Sweep(name=name, values=MappingProxyType(values), ties=MappingProxyType(ties),
                  description=sv.text(table.get("description", ""), f"{key}.description"),
-                 refine=refine)
+                 refine=refine, paths=tuple(params))
 
 
 # -- the spec --------------------------------------------------------------------------------------
@@ -552,6 +578,7 @@ def parse_spec(text: str, source: str = "<string>", *, check_model: bool = True,
         model = spec.model()
         for s in spec.sweeps:
             _check_load_shift(model, s)
+            paxes.check_parameters(model, s)
     return spec
 
 

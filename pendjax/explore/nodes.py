@@ -92,7 +92,9 @@ def display_stride(n_beta: int, n_r: int, nodes: int, max_node_cells: int = MAX_
 
 def quantity(name: str, value: float) -> str:
     """"symbol = value unit" of a condition axis, angles also in degrees (e.g. "δ = 0.04 rad
-    (2.29°)")."""
+    (2.29°)"); a parameter axis by its path ("tires.rear.mu = 0.8")."""
+    if name not in cv.AXES:
+        return f"{name} = {value:.4g}"
     axis = cv.AXES[name]
     if not math.isfinite(value):
         return f"{axis.symbol} = none"
@@ -176,7 +178,7 @@ def summary_html(cond: dict, area: float, counts: tuple[int, ...], eq_kind,
     kinds = np.asarray(eq_kind)
     eqs = ", ".join(f"{int(np.count_nonzero(kinds == k))} {EQUILIBRIUM_MARKERS[k]['legend_label']}"
                     for k in EQ_KEYS)
-    lines = [" · ".join(quantity(a, cond[a]) for a in cv.CONDITION_NAMES),
+    lines = [" · ".join(quantity(a, v) for a, v in cond.items()),
              f"area {area:.4g} rad²/s"]
     if delta_c is not None:
         pos, neg = delta_c
@@ -204,12 +206,18 @@ class Slider:
     values: np.ndarray
     followers: tuple[str, ...]
     stride: int
+    units: str = ""
+    """The units of a parameter axis, as stored (a condition axis: `conventions.AXES`')."""
+
+    @property
+    def unit(self) -> str:
+        return cv.AXES[self.name].units if self.name in cv.AXES else self.units
 
     @property
     def title(self) -> str:
-        axis = cv.AXES[self.name]
-        symbols = " = ".join(cv.AXES[n].symbol for n in (self.name, *self.followers))
-        return f"{symbols} [{axis.units}]"
+        symbols = " = ".join(cv.AXES[n].symbol if n in cv.AXES else n
+                             for n in (self.name, *self.followers))
+        return f"{symbols} [{self.unit}]"
 
 
 class SweepNodes:
@@ -234,7 +242,7 @@ class SweepNodes:
         strides = np.cumprod((1,) + self.shape[:0:-1])[::-1]
         self.sliders = tuple(
             Slider(d, self.values[d], tuple(f for f, lead in self.ties.items() if lead == d),
-                   int(strides[self.dims.index(d)])) for d in sweep.varying)
+                   int(strides[self.dims.index(d)]), sweep.units(d)) for d in sweep.varying)
         self.beta_r_full = np.asarray(sweep.axis("beta_r"), float)
         self.beta_r, self.r = self.beta_r_full[::k], np.asarray(sweep.axis("r"), float)[::k]
         self.grid_shape = (self.beta_r_full.size, sweep.axis("r").size)
@@ -265,19 +273,24 @@ class SweepNodes:
         return dict(zip(self.dims, map(int, np.unravel_index(n, self.shape))))
 
     def condition(self, n: int) -> dict[str, float]:
-        """The five condition values at flat node `n` (SI units; `atlas.envelopes.nodes`)."""
+        """The condition values at flat node `n`, parameter axes first (SI units;
+        `atlas.envelopes.nodes`)."""
         return dict(self._conditions[n])
 
     def nearest(self, cond: dict[str, float]) -> int:
-        """The flat node whose value on each dimension is nearest to `cond`'s."""
-        idx = [int(np.argmin(np.abs(self.values[d] - cond[d]))) for d in self.dims]
+        """The flat node whose value on each dimension is nearest to `cond`'s (a dimension
+        `cond` does not give, such as a parameter axis at the nominal point: its first node)."""
+        idx = [int(np.argmin(np.abs(self.values[d] - cond[d]))) if d in cond else 0
+               for d in self.dims]
         return int(np.ravel_multi_index(idx, self.shape))
 
     def classified(self, n: int):
         """(labels, margins, errors, confident) of `Lookup.classify` at the shown grid points of
         node `n`."""
         b, r = np.meshgrid(self.beta_r, self.r, indexing="ij")
-        answer = self._lookup.classify(b, r, group=self.name, **self.condition(n))
+        cond = self.condition(n)
+        params = {k: cond.pop(k) for k in list(cond) if k not in cv.AXES} or None
+        answer = self._lookup.classify(b, r, group=self.name, params=params, **cond)
         return (np.asarray(answer.label, np.int8), np.asarray(answer.margin, np.float32),
                 np.asarray(answer.error, np.float32), np.asarray(answer.confident, np.uint8))
 
@@ -310,5 +323,6 @@ class SweepNodes:
         return out
 
     def start(self) -> int:
-        """The node shown first: the one nearest the paper's nominal point."""
+        """The node shown first: the one nearest the paper's nominal point (a parameter axis at
+        its first node)."""
         return self.nearest(dict(cv.NOMINAL))

@@ -28,7 +28,6 @@ import html
 import math
 import pathlib
 
-from .. import conventions as cv
 from .._outputs import atomic_write, same_file
 from ..atlas.errors import AtlasError, SpecError
 from ..atlas.lookup import Lookup
@@ -43,7 +42,7 @@ def _slider(s: Slider, value: int, css: str):
     """A Bokeh slider over the node indices of `s`, showing the node's value with its unit."""
     from bokeh.models import CustomJSTickFormatter, Slider as BokehSlider
 
-    unit = "" if cv.AXES[s.name].units == "1" else " " + cv.AXES[s.name].units
+    unit = "" if s.unit in ("1", "unknown") else " " + s.unit
     texts = [f"{v:.4g}{unit}" + (f" ({math.degrees(v):.3g}°)" if unit == " rad" else "")
              for v in s.values]
     return BokehSlider(start=0, end=s.values.size - 1, step=1, value=value, title=s.title,

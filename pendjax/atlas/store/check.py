@@ -12,7 +12,8 @@ from ... import conventions as cv
 from ...conventions import NO_SLOT, Outcome
 from ..errors import AtlasError
 from . import integrity
-from .schema import INDEX_AXES, SIDE_COUNT, SLOT_CODED, V1_NO_SLOT, VARIABLES, index_axes
+from .schema import (INDEX_AXES, PARAMETER_SINCE, SIDE_COUNT, SLOT_CODED, V1_NO_SLOT, VARIABLES,
+                     index_axes, is_parameter)
 
 RAW_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError)
 """What h5py and numpy raise on a damaged or forged file; readers turn them into `AtlasError`."""
@@ -78,12 +79,19 @@ def _group_layout(f: h5py.File, name: str, version: int, complete: bool, where: 
     dims = integrity.text(g.attrs, "dims", "").split()
     ties = dict(t.partition("=")[::2] for t in integrity.text(g.attrs, "ties", "").split())
     integrity.text(g.attrs, "description", "")
-    _require(dims == [d for d in cv.CONDITION_NAMES if d in dims] and set(dims).isdisjoint(ties)
-             and set(dims) | set(ties) == set(cv.CONDITION_NAMES)
-             and all(lead in dims for lead in ties.values()),
+    params = [d for d in (*dims, *ties) if is_parameter(d)]
+    conditions = [d for d in dims if not is_parameter(d)]
+    _require(conditions == [d for d in cv.CONDITION_NAMES if d in dims]
+             and dims[:len(dims) - len(conditions)] == [d for d in dims if is_parameter(d)]
+             and set(dims).isdisjoint(ties)
+             and set(dims) | set(ties) == set(cv.CONDITION_NAMES) | set(params)
+             and all(lead in dims and is_parameter(lead) == is_parameter(f)
+                     for f, lead in ties.items())
+             and (version >= PARAMETER_SINCE or not params),
              f"attributes dims={' '.join(dims)!r} ties={' '.join(map('='.join, ties.items()))!r} "
-             f"do not name each condition axis once, in the order {', '.join(cv.CONDITION_NAMES)}")
-    known = {*cv.CONDITION_NAMES, "beta_r", "r", *INDEX_AXES, *VARIABLES}
+             f"do not name each condition axis once, in the order {', '.join(cv.CONDITION_NAMES)}"
+             f", after the parameter axes (format version {PARAMETER_SINCE} or later)")
+    known = {*cv.CONDITION_NAMES, *params, "beta_r", "r", *INDEX_AXES, *VARIABLES}
     unstored = 0
     for key, d in g.items():
         where[0] = f"{name}/{key}"
@@ -101,7 +109,8 @@ def _group_layout(f: h5py.File, name: str, version: int, complete: bool, where: 
         _require(d.ndim == 1 and d.size >= min_size, f"shape {d.shape}, expected 1-D of at least "
                  f"{min_size} values")
         _require(d.dtype.kind == "f", f"dtype {d.dtype}, expected floats")
-        _units(d, cv.AXES[axis].units)
+        if not is_parameter(axis):  # a parameter's units: those its owner records
+            _units(d, cv.AXES[axis].units)
         sizes[axis] = d.size
     for follower, lead in ties.items():
         where[0] = f"{name}/{follower}"

@@ -160,6 +160,9 @@ class SweepData:
     def units(self, name: str) -> str:
         return as_text(self._g[name].attrs.get("units", ""))
 
+    def long_name(self, name: str) -> str:
+        return as_text(self._g[name].attrs.get("long_name", ""))
+
     def read(self, name: str, index=()) -> np.ndarray:
         """Variable `name` (optionally a slice `index` of it) as a numpy array: version 1's
         `V1_NO_SLOT` codes translated to `NO_SLOT`, the variables of version 3 derived for an

@@ -21,7 +21,7 @@ from ...conventions import NO_SLOT, EquilibriumKind, Outcome
 from .. import provenance
 
 FORMAT = "pendjax-atlas"
-FORMAT_VERSION = 6
+FORMAT_VERSION = 7
 """Root attributes `format` and `format_version`: readers refuse other names and newer versions.
 Version 2 marks an empty slot (`eq_kind`) and no primary equilibrium (`primary`) with `NO_SLOT`
 (−4); version 1 marked both with −1 (`V1_NO_SLOT`). Version 3 adds the stable intervals of each
@@ -39,7 +39,18 @@ was built without cycle detection), and the error bound of the classifier's marg
 file's answers have no bound). Version 6 adds the record of an adaptive sweep (the group
 attribute `refinement`, JSON: its settings, the round that inserted each node of each refined
 axis and why the rounds stopped, `pendjax.atlas.refinement`); an older file has no adaptive
-sweep."""
+sweep. Version 7 adds parameter axes: a sweep's dimensions may begin with model parameter paths
+(`is_parameter`: `tires.rear.mu`, `vehicle.lf`; `pendjax.atlas.paxes`), each a dimension scale
+with its units and long name; an older file has none."""
+
+PARAMETER_SINCE = 7
+"""The format version that introduced parameter axes."""
+
+
+def is_parameter(dim: str) -> bool:
+    """Whether a stored dimension is a parameter axis: its name is a dotted parameter path
+    (condition axes and index axes have no dot)."""
+    return "." in dim
 
 GROUP_EXTRA = ("refinement", "stage_of", "stage_round", "stage_axis")
 """Group attributes beyond dims, ties and description: `refinement` (version 6) on an adaptive
