@@ -236,8 +236,8 @@ for title, sens in results.items():
 #
 # `pj.robust_region` (docs/model.md, "Robust stable regions") gives the states stable for every
 # value of a parameter in a range, here the road's friction μ ∈ [0.5, 1.0] under both axles of the
-# Magic Formula substitute (`presets.ford_explorer("magic")`, μ = 0.91; the paths `"front.mu"` and
-# `"rear.mu"` tied to one value; D = μ F_z, so μ scales the cornering stiffness too). It computes
+# Magic Formula substitute (`presets.ford_explorer("magic")`, μ = 0.91; the paths `"tires.front.mu"` and
+# `"tires.rear.mu"` tied to one value; D = μ F_z, so μ scales the cornering stiffness too). It computes
 # the region at samples of the range (one set of compiled programs: the friction is a traced
 # leaf) and guards the gaps between them with the derivatives of each column's edges r_lo, r_hi
 # with respect to μ. Exact at the samples; between them an estimate, under the assumption that
@@ -248,7 +248,8 @@ ROBUST_N = 64 if FULL else 25                  # state-grid points per axis
 car = presets.ford_explorer("magic")
 rgrid = pj.StateGrid(beta_r=(-0.5, 0.5, ROBUST_N), r=(-1.5, 1.5, ROBUST_N))
 t = time.perf_counter()
-rob = pj.robust_region(car, PAPER_CONDITION, rgrid, over={("front.mu", "rear.mu"): (0.5, 1.0)},
+rob = pj.robust_region(car, PAPER_CONDITION, rgrid,
+                       over={("tires.front.mu", "tires.rear.mu"): (0.5, 1.0)},
                        samples=3 if FULL else 2)
 print(f"{len(rob.values)} regions and their edge derivatives in {time.perf_counter() - t:.0f} s")
 counts = rob.counts()
@@ -288,7 +289,7 @@ from pendjax.atlas.build import build_atlas
 from pendjax.atlas.plot import plot_sensitivity
 from pendjax.atlas.spec import parse_spec
 
-REAR_MU = "rear.mu"   # the issue's "tires.rear.mu", once pendjax.parampath spells it so
+REAR_MU = "tires.rear.mu"
 SENS_N = 64 if FULL else 24                      # state-grid points per axis
 SENS_VX = "{ start = 10.0, stop = 40.0, num = 7 }" if FULL else "[15.0, 25.0]"
 spec_text = f"""

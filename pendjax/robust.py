@@ -154,7 +154,7 @@ def robust_region(model, cond: Condition, grid=None, *, over: dict, samples: int
     - `model`: a model whose parameters `over` names by path (`pendjax.parampath`).
     - `cond`: one `Condition`.
     - `grid`: a `StateGrid` (default `options.grid`).
-    - `over`: {path: (lo, hi)}, e.g. `{"rear.mu": (0.5, 1.0)}`; lo = hi fixes a parameter; a
+    - `over`: {path: (lo, hi)}, e.g. `{"tires.rear.mu": (0.5, 1.0)}`; lo = hi fixes a parameter; a
       key may be a tuple of paths tied to one value (`{("front.mu", "rear.mu"): (0.5, 1.0)}`: one
       road's friction under both axles).
     - `samples`: values per parameter axis (≥ 2; the ends included), so samples^d regions.

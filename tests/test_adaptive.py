@@ -169,7 +169,8 @@ ADAPTIVE = (TINY.replace("num = 32", "num = 16").replace("chunk = 2", "chunk = 1
             .replace('delta = [0.0, 0.04]', 'delta = [0.0, 0.06]\n\n[sweep.delta.refine]\n'
                      'axes = ["delta"]\ntolerance = 0.001\nmax_nodes = 2'))
 """atlas/tiny.toml on a 16 × 16 grid without δ_c, chunks of one condition, its steering sweep
-adaptive along δ: round 1 adds 0.03, round 2 one more node (the budget is 2)."""
+adaptive along δ: round 1 adds 0.03, round 2 one more node (the budget is 2). The programs of
+`helpers.FAULT`'s build: tests/suite_order.py runs test_faults beside this file, compiling them once."""
 
 
 @pytest.fixture(scope="module")
@@ -233,3 +234,54 @@ def test_a_build_killed_in_a_round_resumes_to_the_same_file(adaptive, tmp_path, 
     assert not out.exists()
     atlas_build.build_atlas(spec, out, resume=True, progress=False)
     assert_same_contents(out, reference)
+
+
+@pytest.mark.slow
+def test_the_side_process_computes_every_rounds_delta_c_and_compiles_once(tmp_path):
+    """δ_c of round 0 and of the blocks the rounds add run in one side process (held by the
+    build: its δ_c program compiles once), and the file is the one-process build's, bit for
+    bit; the process ends with the build."""
+    import multiprocessing
+
+    spec = tmp_path / "adaptive_dc.toml"
+    spec.write_text(TINY.replace("num = 32", "num = 16").replace("chunk = 2", "chunk = 1")
+                    + '\n[sweep.slip.refine]\naxes = ["slip_f"]\ntolerance = 1e-6\n'
+                    "max_nodes = 1\n")
+    executor = atlas_build.local_executors(side_process=True)
+    report = atlas_build.build_atlas(spec, tmp_path / "side.h5", executor=executor,
+                                     progress=False)
+    assert executor["critical"].started == 1 and not multiprocessing.active_children()
+    # the steering sweep's one (δ_c does not depend on δ), round 0's two slips, round 1's one
+    assert report.delta_c == 1 + 2 + 1
+    with store.open_atlas(tmp_path / "side.h5") as atlas:
+        assert atlas["slip"].axis("slip_f").size == 3
+    atlas_build.build_atlas(spec, tmp_path / "here.h5", progress=False)
+    assert_same_contents(tmp_path / "side.h5", tmp_path / "here.h5")
+
+
+def test_check_classifier_measures_cells_with_the_specs_nodes():
+    """scripts/check_classifier.py: one cell along a refined axis is the spacing of the
+    round-0 nodes at the query, the same as for the plain sweep on those nodes."""
+    import importlib.util
+    from types import SimpleNamespace
+
+    path = ROOT / "scripts" / "check_classifier.py"
+    loader = importlib.util.spec_from_file_location("check_classifier", path)
+    cc = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(cc)
+    refined = np.array([-0.1, -0.05, 0.0, 0.05, 0.075, 0.1])
+    meta = SimpleNamespace(varying=("vx", "load_shift"), axes=[np.array([15.0, 25.0, 35.0]),
+                                                             refined],
+                           r_step=0.05, beta_r=np.array([-0.5, -0.4]))
+    sweep = SimpleNamespace(refinement={"node_round": {"load_shift": [0, 1, 0, 1, 2, 0]}})
+    base = cc.base_axes(sweep, meta)
+    np.testing.assert_array_equal(base[1], [-0.1, 0.0, 0.1])
+    np.testing.assert_array_equal(base[0], [15.0, 25.0, 35.0])
+    q = {"r": np.zeros(3), "vx": np.array([16.0, 30.0, 35.0]),
+         "load_shift": np.array([-0.07, 0.06, 0.09])}
+    step = cc.steps(meta, base, q)
+    np.testing.assert_allclose(step["load_shift"], [0.1, 0.1, 0.1])   # not 0.05, 0.025, 0.025
+    np.testing.assert_allclose(step["vx"], [10.0, 10.0, 10.0])
+    plain = cc.base_axes(SimpleNamespace(refinement=None), meta)
+    np.testing.assert_array_equal(plain[1], refined)                  # a plain sweep: every node
+    np.testing.assert_allclose(cc.steps(meta, plain, q)["load_shift"], [0.05, 0.025, 0.025])

@@ -43,7 +43,19 @@ axis and why the rounds stopped, `pendjax.atlas.refinement`); an older file has 
 sweep. Version 7 adds the sensitivity datasets of a sweep whose spec asks for them (`SENSITIVITY`:
 the derivatives `d_<surface>` of area, r_lo, r_hi, delta_c and delta_c_neg along the index axis
 `wrt`, the parameters the group attribute `sensitivity` lists, and their elasticities
-`e_<surface>`, `pendjax.atlas.derivatives`); an older file has none."""
+`e_<surface>`, `pendjax.atlas.derivatives`); and parameter axes: a sweep's dimensions may begin with
+model parameter paths (`is_parameter`: `tires.rear.mu`, `vehicle.lf`; `pendjax.atlas.paxes`), each
+a dimension scale with its units and long name; an older file has neither."""
+
+PARAMETER_SINCE = 7
+"""The format version that introduced parameter axes."""
+
+
+def is_parameter(dim: str) -> bool:
+    """Whether a stored dimension is a parameter axis: its name is a dotted parameter path
+    (condition axes and index axes have no dot)."""
+    return "." in dim
+
 
 GROUP_EXTRA = ("refinement", "stage_of", "stage_round", "stage_axis")
 """Group attributes beyond dims, ties, description and sensitivity: `refinement` (version 6) on
