@@ -16,7 +16,7 @@ _EXPORTS = {
     "ContinuationEvent": "conventions",
     "RegionOptions": "options", "EquilibriumOptions": "options", "ContinuationOptions": "options",
     "SeparatrixOptions": "options", "PrepareOptions": "options", "QueueOptions": "options",
-    "LabelOptions": "options",
+    "LabelOptions": "options", "SummaryOptions": "options",
     # parameters and models
     "Vehicle": "params", "Condition": "params", "AbstractModel": "dynamics",
     "RearSlipModel": "dynamics",

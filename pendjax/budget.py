@@ -161,7 +161,7 @@ def _region_memory(n: int, options) -> tuple[int, int]:
     """(peak bytes, largest work-queue chunk in jobs) of `stable_region` over `n` conditions."""
     nb, nr = options.grid.shape
     points, batch = nb * nr, bucket(n)
-    columns = nb * (2 * options.max_intervals + 8)
+    columns = nb * (2 * options.summary.max_intervals + 8)
     memory = (BASE_BYTES + batch * points * POINT_BYTES
               + min(batch, SUMMARY_BATCH) * points * SUMMARY_BYTES
               + batch * (columns * COLUMN_BYTES + options.prepare.eq_scan * SCAN_BYTES))
@@ -170,7 +170,7 @@ def _region_memory(n: int, options) -> tuple[int, int]:
 
 def region_estimate(n: int, options) -> Estimate:
     """The `Estimate` of one `stable_region` call over `n` conditions with `RegionOptions`
-    `options` (its grid, `max_intervals`, `prepare.eq_scan`, `label.max_jobs`)."""
+    `options` (its grid, `summary.max_intervals`, `prepare.eq_scan`, `label.max_jobs`)."""
     nb, nr = options.grid.shape
     memory, chunk_jobs = _region_memory(n, options)
     return Estimate(what=f"stable_region of {n} condition(s) on a {nb} x {nr} grid", memory=memory,

@@ -7,10 +7,12 @@ kernel takes one of these as its third argument, `kernel(model, cond, options)`.
 
 `RegionOptions` is nested by the program that reads each part: `PrepareOptions` (the prepare
 program), `QueueOptions` (the work queue's program), `LabelOptions` (the labeller on the host),
-beside the fields they share (grid, method, precision, escape factors). A program takes only
-its part: `RegionOptions.preparation()` is the prepare program's input (`Preparation`),
-`RegionOptions.passes()` the queue program's (`QueuePass`), each built from whole parts, so a
-field added to a part reaches its program, and its cache key, with no list to extend.
+`SummaryOptions` (the summary program), beside what they share (the window, the grid, method,
+precision, escape factors). A program takes only its part: `RegionOptions.preparation()` is the
+prepare program's input (`Preparation`), `passes()` the queue program's (`QueuePass`),
+`summarising()` the summary program's (`Summarising`), each built from whole parts and the
+window, so a field added to a part reaches its program, and its cache key, with no list to
+extend; no program takes the whole `RegionOptions`.
 """
 
 from __future__ import annotations
@@ -205,7 +207,21 @@ class LabelOptions(eqx.Module):
             _count("LabelOptions", name, getattr(self, name))
 
 
-_PARTS = {"prepare": PrepareOptions, "queue": QueueOptions, "label": LabelOptions}
+class SummaryOptions(eqx.Module):
+    """Options of the summary program (`pendjax.region.summary.summarise_one`).
+
+    - `max_intervals`: stable r-intervals kept per β_r column in `Region.summary.intervals`
+      (static).
+    """
+
+    max_intervals: int = eqx.field(static=True, default=4)
+
+    def __check_init__(self):
+        _count("SummaryOptions", "max_intervals", self.max_intervals)
+
+
+_PARTS = {"prepare": PrepareOptions, "queue": QueueOptions, "label": LabelOptions,
+          "summary": SummaryOptions}
 """The parts of `RegionOptions`, by field name: a flat keyword goes to the part that has it."""
 
 
@@ -221,6 +237,31 @@ def _with_flat(parts: dict, flat: dict) -> dict:
         raise TypeError(f"RegionOptions got unknown option(s) {', '.join(sorted(flat))}; the "
                         f"options are {', '.join(RegionOptions.option_names())}")
     return out
+
+
+def _window_and_grid(window, grid) -> tuple[Window, StateGrid]:
+    """The (window, grid) of `RegionOptions`: either given alone sets the other (a window alone
+    gets the default 256 × 256 resolution); given both, they must span the same window."""
+    grid = None if grid is None else StateGrid.make(grid)
+    if window is None:
+        grid = StateGrid() if grid is None else grid
+        return grid.window, grid
+    if isinstance(window, StateGrid):
+        raise TypeError(f"RegionOptions.window must be a Window ((β_r lo, hi), (r lo, hi)), got "
+                        f"the StateGrid {window!r}; pass it as grid=")
+    window = Window.make(window)
+    if grid is None:
+        return window, _on_window(StateGrid(), window)
+    if grid.window != window:
+        raise ValueError(f"RegionOptions: the grid spans {grid.window!r}, not the window "
+                         f"{window!r}; give one of them, or both alike")
+    return window, grid
+
+
+def _on_window(grid: StateGrid, window: Window) -> StateGrid:
+    """`grid`'s resolution over `window`."""
+    (nb, nr) = grid.shape
+    return StateGrid((*window.beta_r, nb), (*window.r, nr))
 
 
 class QueuePass(eqx.Module):
@@ -243,7 +284,7 @@ class Preparation(eqx.Module):
     """All that the prepare program of one condition reads besides the model and the condition
     (`RegionOptions.preparation`).
 
-    - `window`: the analysis `Window` (static, as the grid it comes from).
+    - `window`: the analysis `Window` (static, `RegionOptions.window`).
     - `escape`: the escape factors (β_r, r): equilibria are searched over the escape box, and a
       separatrix leaving it stops.
     - `prepare`: the `PrepareOptions`.
@@ -265,11 +306,24 @@ class Preparation(eqx.Module):
         return EquilibriumOptions(window=self.escape_window, scan=self.prepare.eq_scan)
 
 
+class Summarising(eqx.Module):
+    """All that the summary program reads besides the labels and the prepared conditions
+    (`RegionOptions.summarising`): the `StateGrid` `grid` (static) and the `SummaryOptions`
+    `summary`."""
+
+    grid: StateGrid = eqx.field(static=True)
+    summary: SummaryOptions
+
+
 class RegionOptions(eqx.Module):
     """Options of a stable-region computation (`pendjax.stable_region`, `classify_states`),
     nested by the program that reads them.
 
-    - `grid`: the `StateGrid` (window and resolution; static).
+    - `window`: the analysis `Window` (static; default the grid's). The prepare program and
+      `classify_states` read only it, not the grid.
+    - `grid`: the `StateGrid` over `window` (static; default 256 × 256 over the window). Given
+      alone, either of `window` and `grid` sets the other; given both, they must agree;
+      `replace(window=...)` keeps the grid's resolution, `replace(grid=...)` takes its window.
     - `method`: one of `METHODS` (static; default "refine").
     - `precision`: one of `PRECISIONS` (static; default "mixed"): how the grid is integrated.
       "float64" means the table dtype (float32 when JAX runs without x64, and then "mixed"
@@ -279,10 +333,11 @@ class RegionOptions(eqx.Module):
       implies (static); the re-check of "mixed" always uses the library functions.
     - `escape`: factors by which the window is enlarged (β_r, r) to the escape box (read by the
       prepare program and the queue).
-    - `max_intervals`: stable r-intervals kept per β_r column in `Region.summary.intervals` (static).
     - `prepare`: `PrepareOptions` (step, horizon, certificates, equilibrium scan, separatrices).
     - `queue`: `QueueOptions` (lanes, steps per check, groups, margin).
-    - `label`: `LabelOptions` (refinement stride, guard, horizon extension, queue call sizes).
+    - `label`: `LabelOptions` (refinement stride, guard, horizon extension, queue call sizes);
+      `refine=` is another spelling of the keyword, and `refine` of the attribute.
+    - `summary`: `SummaryOptions` (intervals kept per column).
 
     Each part's fields may also be given flat, as keywords of `RegionOptions` and of `replace`
     (`RegionOptions(dt=0.02, extend=1)` is `RegionOptions(prepare=PrepareOptions(dt=0.02),
@@ -290,25 +345,34 @@ class RegionOptions(eqx.Module):
     the part's default.
     """
 
+    window: Window = eqx.field(static=True)
     grid: StateGrid = eqx.field(static=True)
     method: str = eqx.field(static=True)
     precision: str = eqx.field(static=True)
     math: MathOps | None = eqx.field(static=True)
     escape: tuple
-    max_intervals: int = eqx.field(static=True)
     prepare: PrepareOptions
     queue: QueueOptions
     label: LabelOptions
+    summary: SummaryOptions
 
-    def __init__(self, grid: StateGrid = StateGrid(), method: str = "refine",
-                 precision: str = "mixed", math: MathOps | None = None,
-                 escape: tuple = (2.0, 3.0), max_intervals: int = 4,
-                 prepare: PrepareOptions | None = None, queue: QueueOptions | None = None,
-                 label: LabelOptions | None = None, **flat):
-        self.grid, self.method, self.precision, self.math = grid, method, precision, math
-        self.escape, self.max_intervals = escape, max_intervals
-        parts = _with_flat({"prepare": prepare, "queue": queue, "label": label}, flat)
-        self.prepare, self.queue, self.label = parts["prepare"], parts["queue"], parts["label"]
+    def __init__(self, window: Window | None = None, grid: StateGrid | None = None,
+                 method: str = "refine", precision: str = "mixed", math: MathOps | None = None,
+                 escape: tuple = (2.0, 3.0), prepare: PrepareOptions | None = None,
+                 queue: QueueOptions | None = None, label: LabelOptions | None = None,
+                 summary: SummaryOptions | None = None, *, refine: LabelOptions | None = None,
+                 **flat):
+        if refine is not None:
+            if label is not None:
+                raise TypeError("RegionOptions got both label= and refine= (two spellings of "
+                                "the LabelOptions part); give one")
+            label = refine
+        self.window, self.grid = _window_and_grid(window, grid)
+        self.method, self.precision, self.math, self.escape = method, precision, math, escape
+        parts = _with_flat({"prepare": prepare, "queue": queue, "label": label,
+                            "summary": summary}, flat)
+        self.prepare, self.queue = parts["prepare"], parts["queue"]
+        self.label, self.summary = parts["label"], parts["summary"]
 
     def __check_init__(self):
         own = "RegionOptions"
@@ -322,7 +386,6 @@ class RegionOptions(eqx.Module):
             if len(self.escape) != 2 or not all(_math.isfinite(e) and e > 1 for e in self.escape):
                 raise ValueError(f"{own}.escape must be two factors > 1 (the box must contain the "
                                  f"window), got {self.escape!r}")
-        _count(own, "max_intervals", self.max_intervals)
         for name, cls in _PARTS.items():
             if not isinstance(getattr(self, name), cls):
                 raise TypeError(f"{own}.{name} must be a {cls.__name__}, got "
@@ -330,9 +393,15 @@ class RegionOptions(eqx.Module):
 
     @staticmethod
     def option_names() -> tuple[str, ...]:
-        """Every keyword `RegionOptions` takes: its fields and, flat, its parts' fields."""
+        """Every keyword `RegionOptions` takes: its fields, `refine` and, flat, its parts'
+        fields."""
         parts = (f.name for cls in _PARTS.values() for f in dataclasses.fields(cls))
-        return (*(f.name for f in dataclasses.fields(RegionOptions)), *parts)
+        return (*(f.name for f in dataclasses.fields(RegionOptions)), "refine", *parts)
+
+    @property
+    def refine(self) -> LabelOptions:
+        """The `LabelOptions` part (`label`), by the name the refinement reads it under."""
+        return self.label
 
     @property
     def integration_math(self) -> MathOps:
@@ -353,15 +422,25 @@ class RegionOptions(eqx.Module):
         return working, QueuePass(queue=self.queue, escape=self.escape, precision="float64",
                                   math=EXACT)
 
-    def preparation(self, window: Window | None = None,
-                    separatrices: bool | None = None) -> Preparation:
-        """The `Preparation` of these options: `window` (default the grid's) and `separatrices`
+    def preparation(self, separatrices: bool | None = None) -> Preparation:
+        """The `Preparation` of these options: `window`, `escape`, `prepare` and `separatrices`
         (default: whether `method` traces them)."""
         if separatrices is None:
             separatrices = self.method in ("separatrix", "both")
-        return Preparation(window=self.grid.window if window is None else window,
-                           escape=self.escape, prepare=self.prepare, separatrices=separatrices)
+        return Preparation(window=self.window, escape=self.escape, prepare=self.prepare,
+                           separatrices=separatrices)
+
+    def summarising(self) -> Summarising:
+        """The `Summarising` of these options: `grid` and `summary`."""
+        return Summarising(grid=self.grid, summary=self.summary)
 
     def replace(self, **changes) -> RegionOptions:
-        """A copy with `changes` applied (fields, or parts' fields given flat; validated again)."""
+        """A copy with `changes` applied (fields, or parts' fields given flat; validated again).
+        A new `window` keeps the grid's resolution; a new `grid` brings its window."""
+        if "refine" in changes:
+            changes["label"] = changes.pop("refine")
+        if "window" in changes and "grid" not in changes:
+            changes["grid"] = _on_window(self.grid, Window.make(changes["window"]))
+        elif "grid" in changes and "window" not in changes:
+            changes["window"] = None
         return dataclasses.replace(self, **changes)

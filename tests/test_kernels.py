@@ -44,7 +44,7 @@ def test_prepare_and_summary_kernels_fuse_into_one_program_that_reproduces_stabl
     @jax.jit
     def fused(model, flat, labels):
         def one(c, lab):
-            return summarise_one(lab, prepare_one(model, c, opts.preparation()), opts)
+            return summarise_one(lab, prepare_one(model, c, opts.preparation()), opts.summarising())
         return jax.vmap(one)(flat, labels)
 
     summary = fused(model, flat, region.labels)

@@ -389,10 +389,10 @@ def _resumed_writer(spec: AtlasSpec, out, part: pathlib.Path, resume: bool):
 def sizes(spec: AtlasSpec) -> tuple[int, int]:
     """(equilibrium slots, stored r-intervals per β_r column) of every region result of `spec`,
     as its options fix them (the search's `EquilibriumOptions.max_points`,
-    `RegionOptions.max_intervals`): the file is laid out before any chunk is computed."""
+    `SummaryOptions.max_intervals`): the file is laid out before any chunk is computed."""
     from ..options import EquilibriumOptions
 
-    return EquilibriumOptions().max_points, spec.numerics.region.max_intervals
+    return EquilibriumOptions().max_points, spec.numerics.region.summary.max_intervals
 
 
 def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:

@@ -31,7 +31,7 @@ from .._types import Labels, State
 from .._validate import is_traced
 from ..conventions import EquilibriumKind, Label, Outcome, outcome_labels
 from ..grid import StateGrid, Window
-from ..options import RegionOptions
+from ..options import RegionOptions, Summarising
 from ..params import Condition
 from ..tracestore import stored
 from .cycles import cycle_outcomes, label_cycles
@@ -84,9 +84,9 @@ def certify(model, cond: Condition, options: RegionOptions) -> Certified:
 
 
 @stored()
-def _summarise(labels, notes, how, prepared, options: RegionOptions):
+def _summarise(labels, notes, how, prepared, options: Summarising):
     """`summarise_one` and `label_stats` over a padded batch (B, nβ, nr), 16 conditions at a
-    time (memory)."""
+    time (memory); `options` the `RegionOptions.summarising` part."""
 
     def one(a):
         labels, notes, how, prepared = a
@@ -191,7 +191,7 @@ def stable_region(model, cond: Condition, grid: StateGrid | None = None, *,
     if options.method != "separatrix":
         grid = label_grid(model, padded, prepared, n, options)
         labels, notes, how = (pad_batch(a, bucket(n)) for a in (grid.labels, grid.notes, grid.how))
-        summary, stats = _summarise(labels, notes, how, prepared, options)
+        summary, stats = _summarise(labels, notes, how, prepared, options.summarising())
     out = Region(labels=labels, equilibria=prepared.equilibria, primary=prepared.primary,
                  grid=options.grid, summary=summary, stats=stats, separatrix=prepared.separatrix)
     return unflatten_leading(first(out, n), shape)
@@ -213,19 +213,22 @@ def classify_states(model, x: State, cond: Condition, *, window=None,
     its arithmetic overflowed); INVALID (x is NaN: no label). The states are integrated at the
     certifying precision of `options.precision` (float64 under "mixed" and "float64").
 
-    **Arguments:** `window` ((β_r lo, hi), (r lo, hi); default `options.grid`'s window);
+    **Arguments:** `window` ((β_r lo, hi), (r lo, hi); default `options.window`);
     `options`, `fast` as for `stable_region`.
     """
     tdt = table_dtype()
-    options = cast_floats(region_options(options, fast=fast), tdt)
-    window = options.grid.window if window is None else Window.make(window)
+    options = region_options(options, fast=fast)
+    if window is not None:
+        options = options.replace(window=window)
+    options = cast_floats(options, tdt)
+    window = options.window
     x = jnp.asarray(x, tdt)
     shape = jnp.broadcast_shapes(cond.shape, x.shape[:-1])
     cond = jax.tree.map(lambda f: jnp.broadcast_to(jnp.asarray(f, tdt), shape), cond)
     xs = jnp.broadcast_to(x, shape + (2,)).reshape(-1, 2)
     model = traced_once(model)
     _, n, model, padded, prepare_t = prepare_batch(
-        model, cond, options.preparation(window, separatrices=False), tdt)
+        model, cond, options.preparation(separatrices=False), tdt)
     certified = _certify.program(model, padded, prepare_t)
     eq = first(certified.equilibria, n)
     cert, conds = first(certified.certificates, n), first(padded, n)

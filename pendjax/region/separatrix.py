@@ -120,17 +120,18 @@ def trace_separatrices(model, cond, options: RegionOptions | None = None, *,
     """Stable manifolds of all saddles of `model` at `cond` (one condition or a batch).
 
     **Arguments:**
-    - `options`: `RegionOptions`; its grid's window (the window the curves cross), `escape` and
+    - `options`: `RegionOptions`; its `window` (the window the curves cross), `escape` and
       `prepare.separatrix` (`SeparatrixOptions`: steps, step length, start offset, saddles) are
       used.
-    - `grid`: shorthand for `options.grid`.
+    - `grid`: shorthand for `options.grid` (only its window is read).
     - `dtype`: floating dtype of the computation.
 
     **Returns:** a `Separatrix` with leading axes `cond.shape`.
     """
     options = RegionOptions() if options is None else options
-    window = None if grid is None else StateGrid.make(grid).window
-    return _separatrices(model, cond, options.preparation(window, separatrices=True), dtype)
+    if grid is not None:
+        options = options.replace(grid=StateGrid.make(grid))
+    return _separatrices(model, cond, options.preparation(separatrices=True), dtype)
 
 
 # -- rasterising the curves onto the grid ---------------------------------------------------------

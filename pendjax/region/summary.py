@@ -22,7 +22,7 @@ from ..clipping import edge_record
 from ..conventions import Outcome, UndecidedReason
 from ..equilibrium import Equilibria
 from ..grid import StateGrid
-from ..options import RegionOptions
+from ..options import RegionOptions, Summarising
 from .points import How
 from .prepare import Prepared
 from .separatrix import (Separatrix, boundary_cells, column_crossings, dilate_cells,
@@ -43,7 +43,7 @@ class RegionSummary(eqx.Module):
       the window edge where the stable run reaches it, else the boundary crossing between the last
       unstable and first stable point (from the separatrix where one crosses there, else the
       midpoint). NaN where the column has no stable point.
-    - `intervals`: (..., nβ, M, 2) the first M (`RegionOptions.max_intervals`) stable
+    - `intervals`: (..., nβ, M, 2) the first M (`SummaryOptions.max_intervals`) stable
       r-intervals [lo, hi] of each column, bounded as `r_lo`/`r_hi` are, ascending; NaN-padded.
     - `n_intervals`: (..., nβ) int32 number of stable intervals of each column (may exceed M).
     - `multi_interval`: (..., nβ) bool, the column holds more than one stable interval.
@@ -285,9 +285,9 @@ def label_stats(labels, notes, how) -> LabelStats:
     return LabelStats(reasons=reasons, integrated=integrated, certified=certified)
 
 
-def summarise_one(labels, prepared: Prepared, options: RegionOptions) -> RegionSummary:
-    """The `RegionSummary` of one condition's label grid (nβ, nr), with the separatrix crossings of
-    `prepared` where it holds one."""
+def summarise_one(labels, prepared: Prepared, options: Summarising) -> RegionSummary:
+    """The `RegionSummary` of one condition's label grid (nβ, nr) on `options.grid`, with the
+    separatrix crossings of `prepared` where it holds one (`RegionOptions.summarising`)."""
     grid, sep = options.grid, prepared.separatrix
     dtype = prepared.equilibria.points.dtype
     if sep is None:
@@ -301,7 +301,8 @@ def summarise_one(labels, prepared: Prepared, options: RegionOptions) -> RegionS
     def columns(labels, cross):
         stable = labels >= 0
         r_lo, r_hi, _, length = _columns(stable, cross, grid)
-        intervals, n_intervals = column_intervals(stable, cross, grid, options.max_intervals)
+        intervals, n_intervals = column_intervals(stable, cross, grid,
+                                                   options.summary.max_intervals)
         return r_lo, r_hi, length, intervals, n_intervals, _column_counts(labels)
 
     if cross.shape[0] == 1:        # the same crossings in every column

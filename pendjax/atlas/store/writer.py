@@ -115,7 +115,7 @@ class AtlasWriter(Closing):
 
         **Arguments:**
         - `layouts`: the `GroupLayout` of each sweep; `intervals`: K, the stable r-intervals
-          stored per column (the `interval` dimension, `RegionOptions.max_intervals` of the build).
+          stored per column (the `interval` dimension, `SummaryOptions.max_intervals` of the build).
         - `spec_text`, `spec_sha256`: the spec, stored verbatim with its hash (resume checks it).
         - `title`: the CF `title` (default: a generic one); `model`: the resolved `RearSlipModel`,
           recorded as the JSON attributes of `provenance.model_attributes` (every number with its
