@@ -15,6 +15,7 @@ from pendjax.critical import critical_steering_one
 from pendjax.equilibrium import _scan_and_bisect, equilibria_and_jacobians, equilibria_one
 from pendjax.options import ContinuationOptions, RegionOptions
 from pendjax.region.certificates import certificates_one
+from pendjax.region.integrate import rk4_step, rk4_step_looped
 from pendjax.region.prepare import prepare_one
 from pendjax.region.separatrix import separatrices_one
 from pendjax.tires.base import AbstractTire
@@ -68,14 +69,15 @@ def test_the_prepare_program_holds_each_stage_s_tire_once(separatrices):
     equilibria: ṙ along the curve in the scan-and-bisection body (3), the curve at the roots (1),
     the polish-and-linearise body (2); certificates: the field on the ellipses (2), the Jacobians
     passed on from the equilibria; primary: the continuation's one body (start Newton, corrector,
-    polish at δ: 2), the implicit-function value (2); separatrices: the RK4 field in the scan body
-    (4 stages, 8), the saddles' Jacobians passed on. Before the stages shared their
-    linearisations, the same program held 34 copies (44 with separatrices); before the scan joined
-    the bisection's body and the continuation's three Newton loops one body, 19 (27)."""
+    polish at δ: 2), the implicit-function value (2); separatrices: the RK4 field in the stage
+    loop of the scan body (`rk4_step_looped`: 2), the saddles' Jacobians passed on. Before the
+    stages shared their linearisations, the same program held 34 copies (44 with separatrices);
+    before the scan joined the bisection's body and the continuation's three Newton loops one
+    body, 19 (27); before the RK4 stages were one loop body, 12 (20)."""
     model = marked_model()
     options = RegionOptions().preparation(None, separatrices=separatrices)
     jaxpr = jax.make_jaxpr(lambda c: prepare_one(model, c, options))(COND)
-    assert copies(jaxpr) == 12 + (8 if separatrices else 0)
+    assert copies(jaxpr) == 12 + (2 if separatrices else 0)
 
 
 def test_the_critical_steering_program_linearises_the_continuation_once():
@@ -169,3 +171,14 @@ def test_newton_returns_the_linearisation_at_its_last_iterate():
     x3, _, L = newton_linearised(wide, jnp.array([1.0, 1.0]), 30, jnp.array([1.0, 1.0]))
     np.testing.assert_array_equal(x3, x)
     np.testing.assert_allclose(L, [[2 * x[0], 0.0, 1.0], [x[1], x[0], 1.0]], rtol=1e-15)
+
+
+def test_the_looped_rk4_step_is_the_plain_one():
+    """`rk4_step_looped` (one evaluation site, four passes) gives `rk4_step`'s bits and f's aux at
+    y, on a nonlinear field of a batch of states."""
+    f = lambda y: jnp.stack([jnp.sin(y[:, 1]) - 0.3 * y[:, 0], -y[:, 0] ** 3 + jnp.cos(y[:, 1])], -1)
+    y = jnp.array([[0.1, -0.4], [1.3, 2.0], [-0.7, 0.05]])
+    with_aux = lambda z: (f(z), jnp.sum(z * z, axis=-1))
+    got, aux = jax.jit(lambda z: rk4_step_looped(with_aux, z, 0.0625))(y)
+    np.testing.assert_array_equal(got, jax.jit(lambda z: rk4_step(f, z, 0.0625))(y))
+    np.testing.assert_array_equal(aux, jnp.sum(y * y, axis=-1))

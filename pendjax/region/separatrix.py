@@ -25,7 +25,7 @@ from ..conventions import NO_SLOT, EquilibriumKind
 from ..equilibrium import Equilibria, equilibria_and_jacobians
 from ..grid import StateGrid
 from ..options import Preparation, RegionOptions
-from .integrate import rk4_step
+from .integrate import rk4_step_looped
 
 
 class Separatrix(eqx.Module):
@@ -92,8 +92,7 @@ def separatrices_one(model, cond, options: Preparation, eq: Equilibria | None = 
         # a stopped curve steps from its start instead (double where): its later points are
         # dropped, and the reverse pass multiplies their zero cotangents by finite values only
         x = jnp.where(alive[:, None], x, x0)
-        k1, n1 = field(x)
-        x_new = rk4_step(lambda z: field(z)[0], x, h, k1=k1)
+        x_new, n1 = rk4_step_looped(field, x, h)  # one copy of the field in the scan body
         in_w = inside(x_new, window)
         # the point that leaves the window is kept (the curve reaches the edge), later ones are not
         keep = alive & jnp.all(jnp.isfinite(x_new), axis=-1) & (n1 > 1e-9)

@@ -21,6 +21,7 @@ import numpy as np
 from .._validate import check, check_physical
 from ..fastmath import EXACT
 from .base import AbstractTire, safe_norm
+from .slope import alpha_slope_forces
 
 NOMINAL_LOAD = 2000.0 * 9.81 / 4.0
 """N, the default F_n0: a quarter of the 2000 kg substitute Explorer's weight (4905 N)."""
@@ -89,6 +90,16 @@ def _chi(a, math):
     return _series_or_direct(a, _CHI_SERIES, lambda b: (b - 1.0 + math.exp(-b)) / (b * b))
 
 
+# χ'(a) = Σ_{k≥1} k (−a)^(k−1) (−1)/(k+2)!: the derivative of the series of χ, term by term
+_CHI_SLOPE_SERIES = tuple(k * c for k, c in enumerate(_CHI_SERIES))[1:]
+
+
+def _chi_slope(a):
+    """χ'(a) = (2 − a − (a + 2) e^{−a})/a³, χ'(0) = −1/6 (the same double-where series below 0.5)."""
+    return _series_or_direct(
+        a, _CHI_SLOPE_SERIES, lambda b: (2.0 - b - (b + 2.0) * jnp.exp(-b)) / (b * b * b))
+
+
 def _sliding_share(c):
     """1 − P(c) = 1 − 3c² + 2c³ = (1 − c)²(1 + 2c): the load fraction on the sliding region."""
     return (1.0 - c) ** 2 * (1.0 + 2.0 * c)
@@ -106,6 +117,10 @@ class _PatchState(NamedTuple):
     adhesion: jax.Array  # bool: θ_s < 1, the patch has an adhesion region
     rho_a: jax.Array  # rho where adhesion (> 0 there), else 1 (guarded divisor)
     c: jax.Array  # ζ_c / L(F_n)
+    tan_alpha: jax.Array  # tan α
+    speed: jax.Array  # ‖v_r‖ where q > 0 (else 0), m/s
+    shear: jax.Array  # ‖(σ0x w_x, σ0y w_y)‖, 1/m
+    limit_a: jax.Array  # 4 k μ_s F_n ρ where adhesion, else 1 (guarded divisor), N
 
 
 # -- the tire --------------------------------------------------------------------------------------
@@ -229,21 +244,25 @@ class HybridLuGre(AbstractTire):
         s_pos = jnp.where(slip > 0, slip, 0.0)
         rho = 1.0 + jnp.where(slip < 0, slip, 0.0)
         q = 1.0 - s_pos
-        w = (slip, q * math.tan(alpha))
+        tan_alpha = math.tan(alpha)
+        w = (slip, q * tan_alpha)
         w_norm = safe_norm(w[0] * w[0] + w[1] * w[1], math)
         finite = q > 0
-        speed = vx * w_norm / jnp.where(finite, q, 1.0)  # ‖v_r‖ = u ‖w‖ / q
+        speed = jnp.where(finite, vx * w_norm / jnp.where(finite, q, 1.0), 0.0)  # u ‖w‖ / q
         k = self.friction_scale(Fz)
-        g = k * jnp.where(finite, self.g(jnp.where(finite, speed, 0.0), math), self.mu_c)
+        g = k * jnp.where(finite, self.g(speed, math), self.mu_c)
         Ln = self.patch_length(Fz)
         sx, sy = self.sigma0x * w[0], self.sigma0y * w[1]
         # θ_s·4 k μ_s F_n ρ (the brush partition with k_b = σ0 f_ref over the patch of length L_n)
-        stiff = Ln * Ln / self.L * self.Fn0 * safe_norm(sx * sx + sy * sy, math)
+        shear = safe_norm(sx * sx + sy * sy, math)
+        stiff = Ln * Ln / self.L * self.Fn0 * shear
         limit = 4.0 * k * self.mu_s * Fz * rho
         adhesion = stiff < limit
         rho_a = jnp.where(adhesion, rho, 1.0)
-        c = jnp.where(adhesion, 1.0 - stiff / jnp.where(adhesion, limit, 1.0), 0.0)
-        return _PatchState(w, Ln, rho, q, w_norm, g, adhesion, rho_a, c)
+        limit_a = jnp.where(adhesion, limit, 1.0)
+        c = jnp.where(adhesion, 1.0 - stiff / limit_a, 0.0)
+        return _PatchState(w, Ln, rho, q, w_norm, g, adhesion, rho_a, c, tan_alpha, speed, shear,
+                           limit_a)
 
     def _direction(self, st: _PatchState):
         """v_r/‖v_r‖ (0 at zero slip)."""
@@ -256,11 +275,14 @@ class HybridLuGre(AbstractTire):
         finite = st.q > 0
         return jnp.where(finite, sigma2 * vx * w_i / jnp.where(finite, st.q, 1.0), 0.0) * Fz
 
-    def _adhesion_force(self, st: _PatchState, s_i, sigma0, math):
-        """∫_0^{ζ_c} k_b z_i dζ = (3/2) σ0i (L_n²/L) F_n0 s_i c² χ(ζ_c/Z_i) (0 without adhesion)."""
+    def _adhesion_force(self, st: _PatchState, s_i, sigma0, math, parts: bool = False):
+        """∫_0^{ζ_c} k_b z_i dζ = (3/2) σ0i (L_n²/L) F_n0 s_i c² χ(ζ_c/Z_i) (0 without adhesion);
+        with `parts`, (that, a = ζ_c/Z_i, χ(a))."""
         a = sigma0 * st.w_norm * st.Ln * st.c / (st.g * st.rho_a)  # ζ_c / Z_i
-        adh = 1.5 * sigma0 * st.Ln * st.Ln / self.L * self.Fn0 * s_i * st.c**2 * _chi(a, math)
-        return jnp.where(st.adhesion, adh, 0.0)
+        chi = _chi(a, math)
+        adh = jnp.where(st.adhesion,
+                        1.5 * sigma0 * st.Ln * st.Ln / self.L * self.Fn0 * s_i * st.c**2 * chi, 0.0)
+        return (adh, a, chi) if parts else adh
 
     # -- forces -----------------------------------------------------------------------------------
 
@@ -269,17 +291,83 @@ class HybridLuGre(AbstractTire):
 
         **Arguments:** `alpha` slip angle (rad, |α| < π/2), `slip` signed slip ratio in [−1, 1],
         `Fz` normal load F_n (N, ≥ 0), `vx` wheel forward speed u (m/s, > 0), `math` the
-        elementary-function namespace.
+        elementary-function namespace. With `EXACT` (the default) the derivative along α is the
+        closed form of `forces_and_alpha_slope` (`pendjax.tires.slope`).
         """
+        if math is EXACT:
+            return _exact_forces(self, alpha, slip, Fz, vx)
+        return self._forces(alpha, slip, Fz, vx, math)
+
+    def _forces(self, alpha, slip, Fz, vx, math=EXACT):
         st = self._state(alpha, slip, Fz, vx, math)
+        return self._force_pair(st, Fz, vx, math)[0]
+
+    def _force_pair(self, st: _PatchState, Fz, vx, math, slope: bool = False):
+        """((F_x, F_y), the α-slope pieces (None unless `slope`)) from the patch state."""
         nx, ny = self._direction(st)
-        sliding = Fz * st.g * _sliding_share(st.c)
-        out = []
+        share = _sliding_share(st.c)
+        sliding = Fz * st.g * share
+        out, parts = [], []
         for w_i, n_i, sigma0, sigma2 in ((st.w[0], nx, self.sigma0x, self.sigma2x),
                                          (st.w[1], ny, self.sigma0y, self.sigma2y)):
-            adh = self._adhesion_force(st, w_i / st.rho_a, sigma0, math)
+            adh, a, chi = self._adhesion_force(st, w_i / st.rho_a, sigma0, math, parts=True)
             out.append(adh + n_i * sliding + self._viscous(st, w_i, sigma2, Fz, vx))
-        return out[0], out[1]
+            parts.append((a, chi))
+        return (out[0], out[1]), ((nx, ny), share, parts) if slope else None
+
+    def forces_and_alpha_slope(self, alpha, slip, Fz, vx):
+        """((F_x, F_y), (∂F_x/∂α, ∂F_y/∂α)): the forces (N, exact functions) and their
+        derivatives along the slip angle (N/rad) in closed form, on the forces' intermediates.
+
+        With t = tan α, w_y = q t, ẇ_y = q (1 + t²) and ˙ the derivative along α:
+        ‖w‖˙ = w_y ẇ_y/‖w‖, ‖v_r‖˙ = u ‖w‖˙/q, ġ = k g_s'(‖v_r‖) ‖v_r‖˙ (g_s' = 0 at zero slip
+        speed and where the Stribeck bump is clamped), ċ = −(L_n²/L) F_n0 σ0y² w_y ẇ_y
+        /(‖σ0 w‖ 4 k μ_s F_n ρ), and with a_i = σ0i ‖w‖ L_n c/(g ρ), the adhesion force
+        A_i = (3/2) σ0i (L_n²/L) F_n0 (w_i/ρ) c² χ(a_i) gives
+        Ȧ_i = (3/2) σ0i (L_n²/L) F_n0 [(ẇ_i/ρ) c² χ + (w_i/ρ)(2cċ χ + c² χ'(a_i) ȧ_i)]; the
+        sliding force F_n g (1 − P(c)) has (1 − P)˙ = −6c(1 − c)ċ, the direction n = w/‖w‖
+        ṅ = ẇ/‖w‖ − w ‖w‖˙/‖w‖², the viscous term σ2i u ẇ_i F_n/q.
+        """
+        st = self._state(alpha, slip, Fz, vx, EXACT)
+        value, ((nx, ny), share, parts) = self._force_pair(st, Fz, vx, EXACT, slope=True)
+        finite, moving = st.q > 0, st.w_norm > 0
+        dwy = st.q * (1.0 + st.tan_alpha * st.tan_alpha)
+        inv = jnp.where(moving, 1.0 / jnp.where(moving, st.w_norm, 1.0), 0.0)
+        dwn = st.w[1] * dwy * inv
+        dspeed = jnp.where(finite, vx * dwn / jnp.where(finite, st.q, 1.0), 0.0)
+        dg = self.friction_scale(Fz) * self._stribeck_slope(st.speed) * dspeed
+        sheared = st.shear > 0
+        dstiff = (st.Ln * st.Ln / self.L * self.Fn0 * self.sigma0y * self.sigma0y * st.w[1] * dwy
+                  / jnp.where(sheared, st.shear, 1.0))
+        dc = jnp.where(st.adhesion & sheared, -dstiff / st.limit_a, 0.0)
+        dsliding = Fz * (dg * share - st.g * 6.0 * st.c * (1.0 - st.c) * dc)
+        out = []
+        for i, (n_i, sigma0) in enumerate(((nx, self.sigma0x), (ny, self.sigma0y))):
+            a, chi = parts[i]
+            s_i = st.w[i] / st.rho_a
+            da = (sigma0 * st.Ln * (dwn * st.c + st.w_norm * dc) / st.rho_a - a * dg) / st.g
+            dadh = s_i * st.c * (2.0 * dc * chi + st.c * _chi_slope(a) * da)
+            dn = -st.w[i] * inv * inv * dwn
+            dvisc = 0.0
+            if i == 1:
+                dadh = dadh + dwy / st.rho_a * st.c * st.c * chi
+                dn = dn + dwy * inv
+                dvisc = jnp.where(finite, self.sigma2y * vx * dwy / jnp.where(finite, st.q, 1.0),
+                                  0.0) * Fz
+            dadh = jnp.where(st.adhesion, 1.5 * sigma0 * st.Ln * st.Ln / self.L * self.Fn0 * dadh,
+                             0.0)
+            out.append(dadh + dn * Fz * st.g * share + n_i * dsliding + dvisc)
+        return value, (out[0], out[1])
+
+    def _stribeck_slope(self, speed):
+        """dg/d‖v_r‖ of `stribeck` at `speed` ≥ 0 (s/m), 0 at 0 and where the bump is clamped."""
+        x = speed / self.v_s
+        pos = x > 0
+        xs = jnp.where(pos, x, 1.0)
+        power = jnp.power(xs, self.stribeck_exponent)
+        live = pos & (power < _STRIBECK_CLAMP)
+        return jnp.where(live, -(self.mu_s - self.mu_c) * jnp.exp(-jnp.where(live, power, 0.0))
+                         * self.stribeck_exponent * power / xs / self.v_s, 0.0)
 
     def longitudinal(self, slip, Fz, vx, math=EXACT):
         """The 1-D steady state (8), F_x at α = 0 (N), written in the paper's 1-D variables.
@@ -404,3 +492,8 @@ class HybridLuGre(AbstractTire):
         """C_α = dF_y/dα at α = 0, s = 0: (3/4) σ0y L F_n0 (F_n/F_n0)^{2q}, N/rad, at load `Fz`
         (N; default F_n0). Independent of F_n for q = 0, ∝ F_n for q = 1/2."""
         return 0.75 * self.sigma0y * self.L * self.Fn0 * self._stiffness_factor(Fz)
+
+
+_exact_forces = alpha_slope_forces(lambda tire, *args: tire._forces(*args),
+                                   lambda tire, *args: tire.forces_and_alpha_slope(*args))
+"""`HybridLuGre._forces` with `EXACT` functions and the closed-form α derivative as its JVP."""
