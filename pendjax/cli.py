@@ -2,12 +2,11 @@
 `pendjax --version`.
 
 Argument handling only: each subcommand is an `add_<name>(subparsers)` function that declares its
-arguments and sets `func`, and a `run_<name>(args)` that calls the library (`pendjax.atlas.build`,
-`report`, `plot`, `lookup`) and prints; `ATLAS_COMMANDS` lists those of `pendjax atlas`, so a new
-one is one more function appended there. Errors the user can fix (a bad flag or spec, a missing,
-foreign, damaged or incomplete file, an output that cannot be written, a build over budget, a
-bad CSV row) print one line `pendjax: error: ...` to stderr, naming the file, flag or field and
-how to proceed, and exit with status 2, without a traceback.
+arguments and sets `func`, and a `run_<name>(args)` that calls the library and prints
+(`ATLAS_COMMANDS` lists those of `pendjax atlas`). Errors the user can fix (a bad flag or spec, a
+missing, foreign, damaged or incomplete file, an output that cannot be written, a build over
+budget, a bad CSV row) print one line `pendjax: error: ...` to stderr, naming the file, flag or
+field and how to proceed, and exit with status 2, without a traceback.
 """
 
 from __future__ import annotations
@@ -39,7 +38,6 @@ class _Parser(argparse.ArgumentParser):
 
 def _count(minimum: int):
     """An argparse type: an integer >= `minimum`."""
-
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -48,7 +46,6 @@ def _count(minimum: int):
         if value < minimum:
             raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {value}")
         return value
-
     return parse
 
 
@@ -215,9 +212,8 @@ def add_plot(sub) -> None:
                    help="curves (default), two colour maps, or the paper's two 3-D surfaces")
     p.add_argument("--dpi", type=_count(1), default=150,
                    help="resolution of PNG files (default 150)")
-    p.add_argument("--sensitivity", action="store_true",
-                   help="draw the map of d r_hi / d p of each parameter of a sweep with "
-                   "sensitivity datasets instead (FILE-STEM_SWEEP_d_r_hi.png)")
+    p.add_argument("--sensitivity", action="store_true", help="draw the map of d r_hi / d p of "
+                   "each parameter of a sensitivity sweep instead (FILE-STEM_SWEEP_d_r_hi.png)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_plot)
 
@@ -257,8 +253,8 @@ def _help(axis: cv.Axis) -> str:
     return text.replace("%", "%%")
 
 
-def _param(text: str):
-    from .atlas.paxes import flag  # (path, value) of --param PATH=X
+def _param(text: str):  # (path, value) of --param PATH=X
+    from .atlas.paxes import flag
     return flag(text)
 
 
@@ -349,7 +345,7 @@ def run_query(args) -> int:
             print(f"pendjax: note: {args.csv}: column(s) {', '.join(unread)} are not query "
                   "arguments; passed through unread", file=sys.stderr)
         answer = lookup.classify(**{c: values[c] * scale[c] for c in values}, **opts)
-    except (ValueError, TypeError) as err:  # TypeError: a parameter path the atlas has not
+    except (ValueError, TypeError) as err:  # TypeError: an unknown parameter path
         raise CliError(str(err)) from None
     condition = {k: v.tolist() for k, v in answer.condition.items()}
     moved = {k: v.tolist() for k, v in answer.moved.items()}

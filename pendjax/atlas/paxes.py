@@ -108,3 +108,22 @@ def flag(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"expected PATH=X with X a finite number, e.g. "
                                          f"tires.rear.mu=0.8, got {text!r}")
     return path.strip(), number
+
+
+def parameter_values(params: dict, key: str, axis_values) -> tuple[dict, dict]:
+    """(path → values, follower path → leader path) of a sweep's parameter entries `params` (path
+    → its TOML value; a string ties the path to another parameter axis of the sweep, whose values
+    it then holds); `axis_values(raw, key)` reads one axis. SpecError naming the key for a tie to
+    anything but a parameter axis given by values."""
+    values, ties = {}, {}
+    for path, raw in params.items():
+        if isinstance(raw, str):
+            ties[path] = canonical(raw)
+        else:
+            values[path] = axis_values(raw, f"{key}.{path}")
+    for follower, leader in ties.items():
+        if leader not in values:
+            raise SpecError(f"{key}.{follower}: a parameter axis may be tied only to another "
+                            f"parameter axis of this sweep given by values, got {leader!r}")
+        values[follower] = values[leader]
+    return values, ties

@@ -26,7 +26,6 @@ from .. import conventions as cv
 from .. import presets
 from ..grid import StateGrid
 from ..options import RegionOptions
-from ..parampath import canonical
 from . import derivatives, paxes, refinement
 from . import spec_values as sv
 from .errors import SpecError
@@ -189,17 +188,7 @@ def _sweep(name: str, table, nominal: Mapping[str, float]) -> Sweep:
                         f"digit), got {name!r}")
     table = sv.table(table, key)
     params = paxes.parameter_entries(table, key, AXES + ("description", "refine", derivatives.KEY))
-    values, ties = {}, {}
-    for path, raw in params.items():
-        if isinstance(raw, str):
-            ties[path] = canonical(raw)
-        else:
-            values[path] = axis_values(raw, f"{key}.{path}")
-    for follower, leader in [(f, lead) for f, lead in ties.items() if f in params]:
-        if leader not in values:
-            raise SpecError(f"{key}.{follower}: a parameter axis may be tied only to another "
-                            f"parameter axis of this sweep given by values, got {leader!r}")
-        values[follower] = values[leader]
+    values, ties = paxes.parameter_values(params, key, axis_values)
     for axis in AXES:
         raw = table.get(axis, nominal[axis])
         if isinstance(raw, str):
