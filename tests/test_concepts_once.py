@@ -141,3 +141,9 @@ def test_to_xarray_reads_the_parts():
     assert float(ds.area) == 0.75 and int(ds.n_undecided) == 1 and int(ds.n_stable) == 2
     np.testing.assert_array_equal(ds.r_lo.values, [np.nan, -0.75, np.nan])
     assert "area" not in _region(method_separatrix=True).to_xarray()
+
+
+def test_no_module_is_over_600_lines():
+    """Issue 30's house rule: one concept per module, none over 600 lines."""
+    long = {name: text.count("\n") for name, text in _sources().items() if text.count("\n") > 600}
+    assert not long, long
