@@ -93,7 +93,7 @@ base = MODELS["ford_explorer('hybrid')"]
 start_tire = presets.explorer_tire("hybrid")
 changes = ([("ford_explorer_paper", f"vehicle.{k}", getattr(base.vehicle, k), v)
             for k, v in paper_rec["vehicle"].items()]
-           + [("ford_explorer_paper", f"rear.{k}", getattr(base.rear, k), v) for k, v in paper_rec["rear"].items()]
+           + [("ford_explorer_paper", f"tires.rear.{k}", getattr(base.rear, k), v) for k, v in paper_rec["rear"].items()]
            + [("explorer_tire_fitted", f"tire.{k}", getattr(start_tire, k), v) for k, v in tire_rec["tire"].items()])
 calibration = [{"preset": preset, "parameter": p, "before": round(float(b), 6), "after": round(float(a), 6),
                 "change_percent": round(100.0 * (a / b - 1.0), 2)}
@@ -197,7 +197,7 @@ gallery.save_figure(fig, "sensitivity_elasticities")
 # %%
 for title, sens in results.items():
     e = {r.name: r.elasticity for r in S.sensitivity_table(sens)}
-    scaling = e["vehicle.m"] + e["vehicle.Iz"] + e["front.Fn0"] + e["rear.Fn0"]
+    scaling = e["vehicle.m"] + e["vehicle.Iz"] + e["tires.front.Fn0"] + e["tires.rear.Fn0"]
     print(f"{' / '.join(title.splitlines()):<48} e_m + e_Iz + e_Fn0,f + e_Fn0,r = {scaling:+.1e},  e_Iz = {e['vehicle.Iz']:+.3f}")
     assert abs(scaling) < 1e-8
     if "area" not in title:

@@ -75,7 +75,7 @@ def test_the_prepare_program_holds_each_stage_s_tire_once(separatrices):
     before the scan joined the bisection's body and the continuation's three Newton loops one
     body, 19 (27); before the RK4 stages were one loop body, 12 (20)."""
     model = marked_model()
-    options = RegionOptions().preparation(None, separatrices=separatrices)
+    options = RegionOptions().preparation(separatrices=separatrices)
     jaxpr = jax.make_jaxpr(lambda c: prepare_one(model, c, options))(COND)
     assert copies(jaxpr) == 12 + (2 if separatrices else 0)
 
@@ -131,7 +131,7 @@ def test_scan_and_bisect_finds_what_a_plain_scan_and_bisection_find(scan, max_po
 
 def test_the_passed_jacobians_are_those_at_the_equilibria_and_give_the_same_certificates():
     model = model_a()
-    options = RegionOptions().preparation(None)
+    options = RegionOptions().preparation()
     eq, J = jax.jit(lambda c: equilibria_and_jacobians(model, c, options.equilibrium_options()))(COND)
     valid = np.asarray(eq.valid)
     kinds = set(np.asarray(eq.kind)[valid].tolist())
@@ -149,7 +149,7 @@ def test_the_passed_jacobians_are_those_at_the_equilibria_and_give_the_same_cert
                                    np.asarray(getattr(afresh, name)), rtol=1e-12, atol=0,
                                    err_msg=name)
     assert float(np.max(np.asarray(passed.level))) > 0
-    sep_opts = RegionOptions().preparation(None, separatrices=True)
+    sep_opts = RegionOptions().preparation(separatrices=True)
     s_passed = jax.jit(lambda c, e, j: separatrices_one(model, c, sep_opts, e,
                                                                    jacobians=j))(COND, eq, J)
     s_afresh = jax.jit(lambda c, e: separatrices_one(model, c, sep_opts, e))(COND, eq)
