@@ -183,6 +183,11 @@ def plot_surfaces(beta_r, param, r_lo, r_hi, *, param_label: str = "p",
     return fig
 
 
+def _stored_units(sweep, name: str) -> str | None:
+    """A parameter axis's units as `sweep` stores them; None for a condition axis (its own)."""
+    return None if name in AXES else sweep.units(name)
+
+
 def _one_axis(sweep):
     """(the one varying axis of `sweep`, name → that variable with the fixed condition dims
     dropped, the axes tied to it); AtlasError for a sweep along more or fewer axes."""
@@ -202,15 +207,15 @@ def plot_sweep(sweep, *, style: str = DEFAULT_STYLE):
     axis, along, followers = _one_axis(sweep)
     r_lo, r_hi = along("r_lo"), along("r_hi")
     clipped = along("edge_points") > 0
-    units = lambda d: None if d in AXES else sweep.units(d)
-    fixed = [_value(d, sweep.axis(d)[0], units(d)) for d in sweep.dims if d != axis]
+    fixed = [_value(d, sweep.axis(d)[0], _stored_units(sweep, d)) for d in sweep.dims if d != axis]
     n_clipped = int(np.any(clipped, axis=-1).sum())
     clip = (f"; the window clips it at {n_clipped} of {clipped.shape[0]} (×)" if n_clipped else
             "; the window encloses it")
     title = f"Sweep '{sweep.name}': stable between r_lo and r_hi{clip}\n" + ", ".join(fixed)
     r = sweep.axis("r")
     return plot_surfaces(sweep.axis("beta_r"), sweep.axis(axis), r_lo, r_hi,
-                         param_label=_label(axis, followers, units(axis)), style=style, title=title,
+                         param_label=_label(axis, followers, _stored_units(sweep, axis)),
+                         style=style, title=title,
                          clipped=clipped, r_window=(float(r[0]), float(r[-1])))
 
 
@@ -223,8 +228,8 @@ def sensitivity_map(sweep, surface: str = "r_hi"):
                          f"[sweep.{sweep.name}.sensitivity] table)")
     axis, along, followers = _one_axis(sweep)
     d = along(f"d_{surface}")                                          # (n, nβ, P)
-    return (sweep.axis("beta_r"), sweep.axis(axis), _label(axis, followers),
-            np.moveaxis(d, -1, 0), record)
+    label = _label(axis, followers, _stored_units(sweep, axis))
+    return sweep.axis("beta_r"), sweep.axis(axis), label, np.moveaxis(d, -1, 0), record
 
 
 def plot_sensitivity(sweep, surface: str = "r_hi"):
