@@ -13,7 +13,8 @@ import dataclasses
 import numpy as np
 
 from ..envelope import DEFAULT_K
-from .envelopes import JSON_FORMAT, JSON_VERSION, comparison, nodes, sweep_envelopes, sweep_names
+from .envelopes import (JSON_FORMAT, JSON_VERSION, comparison, node_labels, nodes, sweep_envelopes,
+                        sweep_names)
 from .store import open_atlas
 
 
@@ -61,9 +62,9 @@ def atlas_json(path, sweeps=None, k: int = DEFAULT_K) -> dict:
         for name in names:
             s = atlas[name]
             axes = (s.axis("beta_r"), s.axis("r"))
-            labels = s.read("labels").reshape(-1, axes[0].size, axes[1].size)
+            labels = node_labels(s)
             entries = []
-            for i, (env, (lim, hand), cond) in enumerate(zip(sweep_envelopes(s, k),
+            for i, (env, (lim, hand), cond) in enumerate(zip(sweep_envelopes(s, k, labels),
                                                              handling_envelopes(model, s), nodes(s))):
                 entries.append({
                     "index": dict(zip(s.dims, map(int, np.unravel_index(i, s.shape)))),

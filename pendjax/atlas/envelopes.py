@@ -36,11 +36,17 @@ def nodes(s) -> list[dict[str, float]]:
     return out
 
 
-def sweep_envelopes(s, k: int = DEFAULT_K) -> list[Envelope]:
+def node_labels(s):
+    """The labels of sweep `s`, one (nβ, nr) array per node (flat C order)."""
+    return s.read("labels").reshape(-1, s.axis("beta_r").size, s.axis("r").size)
+
+
+def sweep_envelopes(s, k: int = DEFAULT_K, labels=None) -> list[Envelope]:
     """The inscribed envelope (at most `k` half-planes) of each node of sweep `s` (flat C order):
-    from its labels and stored stable intervals, its fraction of the stored area."""
+    from its labels (`node_labels(s)`, read unless given) and stored stable intervals, its
+    fraction of the stored area."""
     axes = (s.axis("beta_r"), s.axis("r"))
-    labels = s.read("labels").reshape(-1, axes[0].size, axes[1].size)
+    labels = node_labels(s) if labels is None else labels
     intervals = np.stack([s.read("interval_lo"), s.read("interval_hi")], axis=-1)
     intervals = intervals.reshape(labels.shape[0], axes[0].size, -1, 2)
     area = s.read("area").reshape(-1)
