@@ -139,6 +139,14 @@ def test_cell_guess_locates_exactly_like_bisection(axis, fractions):
     np.testing.assert_array_equal(rule.NUMPY.cell(a, tuple(a), x, inv, table), expected)
 
 
+@pytest.mark.parametrize("axis", [[0.3], [1.0, 1.0], [0.0, 5e-324], [0.0, 1e-310, 2e-310]])
+def test_an_axis_with_no_finite_inverse_spacing_has_no_direct_guess(axis, recwarn):
+    """One node, no span or a span whose reciprocal overflows: no 1/h guess (None) and no
+    floating-point warning (a division by zero or an overflow before)."""
+    assert layout._inverse_step(np.asarray(axis)) is None
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
 def test_chunked_batches_equal_one_pass(synthetic, monkeypatch):
     atlas = Lookup.open(synthetic)
     q = random_full_queries(np.random.default_rng(6), 300)

@@ -106,7 +106,10 @@ class SweepMeta:
 def _inverse_step(a) -> float | None:
     """1/h of an axis of uniform spacing h (to 1e-9 relative; so a floor(x/h) guess of the cell is
     at most one off), else None."""
-    d = np.diff(np.asarray(a, np.float64))
+    a = np.asarray(a, np.float64)
+    if a.size < 2 or not a[-1] - a[0] > (a.size - 1) * np.finfo(np.float64).tiny:
+        return None  # one node, or no spacing whose reciprocal is finite
+    d = np.diff(a)
     h = (a[-1] - a[0]) / (len(a) - 1)
     return 1.0 / h if np.all(np.abs(d - h) <= 1e-9 * abs(h)) else None
 
