@@ -21,12 +21,19 @@ INTERVALS = 2
 """Stable intervals stored per column in `write_fake`'s atlas."""
 
 
-def fake(task, spec, rng):
+SMOOTH_EDGES = np.array([-1.4, -0.5, -0.3, 1.0, 1.2, 1.4])
+"""The interval edges (rad/s) that `fake(smooth=True)` draws its columns' edges around."""
+
+
+def fake(task, spec, rng, smooth=False):
     """Arrays of the right shapes and dtypes for one chunk (values drawn from `rng`), consistent
     as a build's are (`integrity.check_invariants`): counts from the labels, 0 to 3 ascending
     intervals per column (the first `INTERVALS` stored, NaN in column 0), `exists` and `primary`
     from the equilibrium kinds (the first condition: an empty slot, no primary), δ_c NaN where
-    its reason is not a saddle-node (the first condition: δ_c found, δ_c(-) not)."""
+    its reason is not a saddle-node (the first condition: δ_c found, δ_c(-) not). `smooth`: an
+    atlas whose classifier says mostly STABLE or not, confidently: no UNDECIDED grid points, 1 or
+    `INTERVALS` intervals per column with edges within ~0.003 rad/s of `SMOOTH_EDGES`, a stable
+    slot."""
     nb, nr = spec.grid.beta_r[2], spec.grid.r[2]
     n = task.size
     if task.job == "critical":
@@ -40,14 +47,20 @@ def fake(task, spec, rng):
         return out
     labels = rng.integers(-2, SLOTS, (n, nb, nr)).astype(np.int8)
     count = rng.integers(0, 4, (n, nb))
-    count[:, 0] = 0
     edges = np.sort(rng.uniform(-1, 1, (n, nb, 6)), axis=-1)
+    if smooth:
+        labels = np.where(labels < 0, -1, 0).astype(np.int8)
+        count = np.full((n, nb), INTERVALS)
+        edges = np.sort(SMOOTH_EDGES + 0.003 * rng.normal(size=(n, nb, 6)), axis=-1)
+    count[:, 0] = 0
     held = np.arange(INTERVALS) < np.minimum(count, INTERVALS)[..., None]
     lo, hi = np.where(held, edges[..., 0:2 * INTERVALS:2], np.nan), \
         np.where(held, edges[..., 1:2 * INTERVALS:2], np.nan)
     some = count > 0
     kind = rng.choice(list(EquilibriumKind), (n, SLOTS)).astype(np.int8)  # NONE: empty slot
     kind[0] = [EquilibriumKind.SADDLE, EquilibriumKind.NONE, EquilibriumKind.UNSTABLE]
+    if smooth:
+        kind[:, 0] = EquilibriumKind.STABLE
     stable = kind == EquilibriumKind.STABLE
     undecided = store.undecided_per_column(labels)
     return {
@@ -148,6 +161,17 @@ def edit(path, dataset: str, fn) -> None:
         f[dataset][...] = fn(f[dataset][...])
 
 
+_TINY = (ROOT / "atlas" / "tiny.toml").read_text()
+TWO_PARAMETERS = _TINY[: _TINY.index("[sweep.")].replace("num = 32", "num = 12") + """
+[sweep.two]
+"tires.rear.mu" = [0.5, 0.7, 1.0]
+"vehicle.lf" = [1.0, 1.2]
+vx = [20.0, 30.0]
+"""
+"""A spec of atlas/tiny.toml's car on a 12 x 12 grid with one sweep, "two", of two parameter axes
+and a condition axis (for `write_fake_sensitivity`: the worst-case and robust tests)."""
+
+
 def fake_sensitivity(task, spec, rng, parameters: int):
     """Random sensitivity datasets (d_, e_) of one chunk of `spec` with `parameters` parameters:
     the region job's area, r_lo, r_hi or the δ_c job's two δ_c, NaN in β_r column 0."""
@@ -165,9 +189,9 @@ def fake_sensitivity(task, spec, rng, parameters: int):
     return out
 
 
-def write_fake_sensitivity(path, text):
-    """A synthetic atlas of the spec `text` (with sensitivity datasets) at `path`: `fake` and
-    `fake_sensitivity` arrays; returns {(sweep, job): {var: full array}}."""
+def write_fake_sensitivity(path, text, smooth=False):
+    """A synthetic atlas of the spec `text` (with sensitivity datasets) at `path`: `fake` (of
+    `smooth`) and `fake_sensitivity` arrays; returns {(sweep, job): {var: full array}}."""
     spec = parse_spec(text)
     part = atlas_build.part_path(path)
     rng = np.random.default_rng(1)
@@ -177,7 +201,7 @@ def write_fake_sensitivity(path, text):
                                   model=spec.model()) as writer:
         for task in atlas_build.chunk_tasks(spec):
             sweep = spec.sweep(task.sweep)
-            arrays = {**fake(task, spec, rng),
+            arrays = {**fake(task, spec, rng, smooth),
                       **fake_sensitivity(task, spec, rng, len(sweep.sensitivity))}
             writer.write(task.sweep, task.job, task.index[: task.size], arrays)
             for k, v in arrays.items():

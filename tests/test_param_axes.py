@@ -108,6 +108,20 @@ def test_each_parameter_value_is_the_region_of_the_model_with_that_value(mu_atla
     assert area[0].item() < area[2].item()  # more rear grip: a larger stable region
 
 
+def test_the_robust_answer_is_stable_only_where_every_mu_region_is(mu_atlas):
+    """Containment in the regions of a real build: a grid point `classify_robust` calls STABLE
+    is a stable grid point of the region at each μ of the sweep."""
+    atlas = Lookup.open(mu_atlas)
+    with store.open_atlas(mu_atlas) as f:
+        labels = np.asarray(f["mu"].read("labels"))
+        beta_r, r = f["mu"].axis("beta_r"), f["mu"].axis("r")
+    stable = labels.reshape(3, beta_r.size, r.size) >= 0
+    b, rr = np.meshgrid(beta_r, r, indexing="ij")
+    robust = atlas.classify_robust(b, rr, group="mu").label == int(pj.Label.STABLE)
+    assert robust.any() and np.all(stable[:, robust])
+    assert robust.sum() <= stable.sum((1, 2)).min()
+
+
 def test_the_parameter_axis_is_stored_with_units_and_long_name(mu_atlas):
     with h5py.File(mu_atlas) as f:
         assert f.attrs["format_version"] == 7

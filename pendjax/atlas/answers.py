@@ -210,3 +210,26 @@ class Assessment(_Assessed, _Answered):
         text = _display.classification("Assessment", self.label, self.margin, self.undecided)
         return text[:-1] + self._where_text() + ")"
 
+
+
+class _Worst(NamedTuple):
+    label: Any
+    margin: Any
+    at: Any
+
+
+class WorstCase(_Worst, _Answered):
+    """The classifier's worst answer over a parameter interval (`pendjax.atlas.worst`): `label`
+    and `margin` as `Classification`'s, at the value `at` ({axis: value(s)}, SI) of the axis
+    swept; `error` and `confident` those of that answer, except that a STABLE worst answer is
+    `confident` only where the answer at every value of the interval is confidently STABLE."""
+
+    def names(self):
+        """The label names, as `Classification.names`."""
+        return _display.names(self.label, Label)
+
+    def __repr__(self) -> str:
+        text = _display.classification("WorstCase", self.label, self.margin)[:-1]
+        if not np.shape(self.label):
+            text += "".join(f", at {k} = {float(v):.6g}" for k, v in self.at.items())
+        return text + self._where_text() + ")"

@@ -31,6 +31,7 @@ from ..conventions import CONDITION_NAMES, Label
 from . import choice, contents, interp, layout, rule, scalar
 from .answers import Assessment, Classification, answered
 from .interp import OutOfRange
+from .robust import RobustAnswers
 from .store import AtlasError, open_atlas
 
 __all__ = ["AtlasError", "Assessment", "Classification", "Label", "Lookup", "OutOfRange",
@@ -74,7 +75,7 @@ def _nominal(spec_text: str) -> dict[str, float]:
             if k in CONDITION_NAMES and type(v) in (int, float)} if isinstance(table, dict) else {}
 
 
-class Lookup(contents.SweepContents):
+class Lookup(contents.SweepContents, RobustAnswers):
     """The stability surfaces of an atlas file, in memory, classified with numpy.
 
     **Arguments:**
@@ -177,6 +178,9 @@ class Lookup(contents.SweepContents):
 
     def _sweep_metas(self):
         return self.metas.values()
+
+    def _numpy(self, name: str) -> layout.Data:
+        return self._data[name]
 
     def _scalar_sweep_for(self, beta_r, r, values: tuple, group, out_of_range: str = "clip"):
         """(sweep, condition values to evaluate there, the axes of them taken at the nominal

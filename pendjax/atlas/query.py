@@ -34,6 +34,7 @@ from ..conventions import Label
 from . import choice, contents, interp, rule
 from .answers import Assessment, Classification, answered
 from .lookup import read_sweeps
+from .robust import RobustAnswers
 
 __all__ = ["Assessment", "Atlas", "Classification", "Label"]
 
@@ -142,7 +143,7 @@ def _as_numpy(cond: dict) -> dict:
 
 
 @jax.tree_util.register_pytree_node_class
-class Atlas(contents.SweepContents):
+class Atlas(contents.SweepContents, RobustAnswers):
     """The stability surfaces of an atlas file as JAX arrays (a pytree: pass it through `jit`).
 
     **Attributes:** `metas` (static `SweepMeta` of each sweep), `data` (their arrays, the pytree's
@@ -188,6 +189,13 @@ class Atlas(contents.SweepContents):
 
     def _sweep_metas(self):
         return self.metas
+
+    def _numpy(self, name: str):
+        """The numpy (float64) data of sweep `name`, which `worst_case` evaluates."""
+        if self._source is None:
+            raise ValueError("this Atlas was rebuilt by a JAX transformation and holds no numpy "
+                             "data: call worst_case on the Atlas that Atlas.open returned")
+        return self._source[self._index[name]]
 
     def classify(self, beta_r, r, *, delta=None, vx=None, slip_f=None, slip_r=None,
                  load_shift=None, params: dict | None = None, group: str | None = None,

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..conventions import ContinuationEvent
-from . import clipped, elasticities
+from . import clipped, elasticities, robust
 
 
 def describe(atlas, rows: int = 12) -> str:
@@ -76,6 +76,7 @@ def _sweep(s, rows: int) -> list[str]:
     lines += clipped.lines(s, rows)
     lines += refinement_lines(s)
     lines += elasticities.lines(s, rows)
+    lines += robust.lines(s)
     return lines + _table(s, area, exists, undecided, rows)
 
 
@@ -251,6 +252,7 @@ def sweep_json(s) -> dict:
         "window_clipping": clipped.sweep_json(s),
         "refinement": s.refinement,
         "sensitivity": elasticities.sweep_json(s),
+        "robust": robust.sweep_json(s),
     }
     for name in ("delta_c", "delta_c_neg"):
         out[name] = _stats(s.read(name), s.units(name)) if name in s.variables else None
@@ -272,8 +274,9 @@ def describe_json(atlas) -> dict:
     the window clips the stable set: `pendjax.atlas.clipped.sweep_json`), `refinement` (an
     adaptive sweep's record, `SweepData.refinement`; null for a plain sweep), `sensitivity`
     (the parameters and largest elasticities, `pendjax.atlas.elasticities.sweep_json`; null
-    without sensitivity datasets), `delta_c`,
-    `delta_c_neg` (`units`, `count`
+    without sensitivity datasets), `robust` (the parameter box and the grid points stable for
+    every value, `pendjax.atlas.robust.sweep_json`; null without a varying parameter axis),
+    `delta_c`, `delta_c_neg` (`units`, `count`
     of finite values `of` all, `min`, `max`, `mean`, and for δ_c `reasons`: how many conditions'
     continuations ended in each `ContinuationEvent`, by its lower-case name, `saddle_node` the
     ones found, null where the atlas stores no reason (format version < 4); None where δ_c is not

@@ -40,6 +40,22 @@ def classify(xp, meta: SweepMeta, data: Data, beta_r, r, xs: list, checks: list,
     false where a finite query lies outside the sweep's axes; `outside_invalid` makes those
     queries INVALID (`out_of_range="nan"`)."""
     ok = inside(xp, meta, beta_r, r, xs, checks)
+    fields, error = interpolate(xp, meta, data, beta_r, xs)
+    label, margin, undecided, confident = _decide(xp, meta, fields, r, error)
+    bad = xp.logical_not(finite(xp, beta_r, r, xs, checks))
+    if outside_invalid:
+        bad = bad | xp.logical_not(ok)
+    label = xp.where(bad, _INVALID, label)
+    margin = xp.where(bad, xp.nan, margin)
+    undecided = xp.where(bad, xp.nan, undecided)
+    error = xp.where(bad, xp.nan, error)
+    confident = confident & xp.logical_not(bad)
+    return label, margin, undecided, error, confident, ok | bad
+
+
+def interpolate(xp, meta: SweepMeta, data: Data, beta_r, xs: list) -> tuple[list, object]:
+    """(the interpolated fields, the error bound) of queries at β_r and the varying dims' values
+    `xs` (steps 1, 2 and 7 of `pendjax.atlas.interp`)."""
     index, ts = 0, []
     for a, axis, width, stride, inv, x, table in zip(meta.axes, data.axes, data.widths,
                                                      meta.strides, meta.steps, xs, data.cells):
@@ -53,16 +69,7 @@ def classify(xp, meta: SweepMeta, data: Data, beta_r, r, xs: list, checks: list,
     error = xp.take(data.error, corners[0])  # the largest bound of the simplex's vertices
     for corner in corners[1:]:
         error = xp.maximum(error, xp.take(data.error, corner))
-    label, margin, undecided, confident = _decide(xp, meta, fields, r, error)
-    bad = xp.logical_not(finite(xp, beta_r, r, xs, checks))
-    if outside_invalid:
-        bad = bad | xp.logical_not(ok)
-    label = xp.where(bad, _INVALID, label)
-    margin = xp.where(bad, xp.nan, margin)
-    undecided = xp.where(bad, xp.nan, undecided)
-    error = xp.where(bad, xp.nan, error)
-    confident = confident & xp.logical_not(bad)
-    return label, margin, undecided, error, confident, ok | bad
+    return fields, error
 
 
 def finite(xp, beta_r, r, xs: list, checks: list):
