@@ -20,7 +20,7 @@ import warnings
 from . import conventions as cv
 from ._outputs import same_file
 from .atlas.report import undecided_warnings
-from . import cli_envelope
+from . import cli_envelope, cli_robust
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -297,6 +297,7 @@ def add_query(sub) -> None:
                    "error, confident, sweep, query, condition, clipped, nominal} for a single query; with --csv JSON "
                    "Lines, one object per row (its columns: query columns as numbers, others as "
                    "text; then label, code, margin, ...); margin null where not finite")
+    cli_robust.add_flags(p)
     p.set_defaults(func=run_query)
 
 
@@ -328,7 +329,7 @@ def run_query(args) -> int:
     try:
         if args.csv is None:
             q = {k: v * scale[k] for k, v in flags.items()}
-            answer = lookup.classify(**q, **opts)
+            answer = cli_robust.classify(lookup, args, q, opts)
             if args.json:
                 print(_json(query_json(*answer, answer.sweep, q, condition=answer.condition,
                                        clipped=answer.clipped, nominal=answer.nominal,
@@ -344,7 +345,7 @@ def run_query(args) -> int:
         if unread:
             print(f"pendjax: note: {args.csv}: column(s) {', '.join(unread)} are not query "
                   "arguments; passed through unread", file=sys.stderr)
-        answer = lookup.classify(**{c: values[c] * scale[c] for c in values}, **opts)
+        answer = cli_robust.classify(lookup, args, {c: values[c] * scale[c] for c in values}, opts)
     except (ValueError, TypeError) as err:  # TypeError: an unknown parameter path
         raise CliError(str(err)) from None
     condition = {k: v.tolist() for k, v in answer.condition.items()}

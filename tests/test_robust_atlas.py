@@ -2,9 +2,12 @@
 against the classifier at every parameter node (at the nodes of the other axes) and against the
 exact worst case (`worst_case`) between them, on synthetic atlases of two parameter axes."""
 
+import json
+
 import numpy as np
 import pytest
 
+from pendjax import cli
 from pendjax.atlas import report, robust, store
 from pendjax.atlas.lookup import Label, Lookup
 from pendjax.atlas.query import Atlas
@@ -95,3 +98,23 @@ def test_atlas_info_shows_the_robust_answer(atlas):
     count = (atlas.classify_robust(b, r, vx=vx).label == STABLE).sum()
     assert about["robust_points"] == count <= about["least_points"]
     assert f"{count} (beta_r, r) grid points stable for every value" in line
+
+
+def test_the_cli_queries_the_robust_answer_and_the_worst_case(atlas, capsys):
+    query = ["atlas", "query", str(atlas.path), "--beta-r", "0.1", "--r", "0.2", "--vx", "25",
+             "--json"]
+    assert cli.main([*query, "--robust"]) == 0
+    robust_answer = json.loads(capsys.readouterr().out)
+    expected = atlas.classify_robust(0.1, 0.2, vx=25.0)
+    assert robust_answer["label"] == expected.label.name and robust_answer["sweep"] == "two"
+    assert cli.main([*query, "--param", "vehicle.lf=1.1", "--worst", "tires.rear.mu=0.6:0.9"]) == 0
+    worst_answer = json.loads(capsys.readouterr().out)
+    expected = atlas.worst_case(0.1, 0.2, vx=25.0, params={"vehicle.lf": 1.1},
+                                over={"tires.rear.mu": (0.6, 0.9)})
+    assert worst_answer["label"] == expected.label.name
+    assert worst_answer["condition"]["tires.rear.mu"] == expected.at["tires.rear.mu"]
+    assert cli.main([*query, "--robust", "--param", "vehicle.lf=1.1"]) == 2
+    assert "drop --param" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main([*query, "--worst", "tires.rear.mu=0.9:0.6"])
+    assert "expected AXIS=LO:HI" in capsys.readouterr().err

@@ -10,6 +10,7 @@ from pendjax.atlas.lookup import Label, Lookup, OutOfRange
 from pendjax.atlas.query import Atlas
 
 from atlas_files import TWO_PARAMETERS, write_fake_sensitivity
+
 DENSE = 20001
 
 
