@@ -84,6 +84,9 @@ def test_an_atlas_without_parameter_axes_has_no_robust_answer(tmp_path):
     write_fake(path)
     with pytest.raises(ValueError, match="no sweep with a varying parameter axis"):
         Lookup.open(path).classify_robust(0.0, 0.1)
+    with store.open_atlas(path) as f:
+        assert "robust over" not in report.describe(f)
+        assert all(report.sweep_json(f[name])["robust"] is None for name in f.sweeps)
 
 
 def test_atlas_info_shows_the_robust_answer(atlas):

@@ -88,9 +88,9 @@ def grid_counts(meta: SweepMeta, data: Data) -> tuple[int, int]:
 def sweep_json(sweep) -> dict | None:
     """{"over": {axis: [lo, hi]}, "robust_points", "least_points"} of a stored sweep
     (`SweepData`) that varies a parameter axis (`grid_counts`), else None."""
+    if not any(n > 1 and "." in d for d, n in zip(sweep.dims, sweep.shape)):
+        return None  # no varying parameter axis: nothing to read
     meta, data = layout.load(sweep)
-    if not parameter_axes(meta):
-        return None
     robust_n, least = grid_counts(meta, data)
     over = {d: [a[0], a[-1]] for d, a in zip(meta.varying, meta.axes) if "." in d}
     return {"over": over, "robust_points": int(robust_n), "least_points": int(least)}
