@@ -270,6 +270,72 @@ ax.legend(loc="upper right", fontsize=8)
 gallery.save_figure(fig, "robust_region_mu")
 
 # %% [markdown]
+# ### The same question to an atlas
+#
+# An atlas sweep with the friction as a parameter axis (docs/atlas-format.md §1.2) answers it
+# online, from its regions at the μ nodes (here the samples above): `classify_robust` gives the
+# states stable for every μ of the sweep's range (at the atlas's nodes exactly the states stable
+# at every μ node, §4.2), and `worst_case` the classifier's worst answer over any interval of μ
+# and the μ where it occurs (exact for the atlas's interpolant, §4.1). Both are the worst case of
+# the interpolant between the μ nodes, not of the model: the guard of `robust_region` above is
+# the model's estimate between them. How many answers are `confident` depends on the error bound,
+# which along a μ axis of few nodes holds much of the edges' change between them.
+
+# %%
+import tempfile
+import pathlib
+
+from pendjax.atlas.build import build_atlas
+from pendjax.atlas.lookup import Label, Lookup
+from pendjax.atlas.spec import parse_spec
+
+ROAD_MU = "{ start = 0.5, stop = 1.0, num = 3 }" if FULL else "[0.5, 1.0]"  # the samples above
+road_text = f"""
+title = "the road's friction as a parameter axis"
+[vehicle]
+preset = "ford_explorer"
+tire = "magic"
+[grid]
+beta_r = {{ start = -0.5, stop = 0.5, num = {ROBUST_N} }}
+r = {{ start = -1.5, stop = 1.5, num = {ROBUST_N} }}
+[numerics]
+method = "both"
+chunk = 1
+[sweep.road]
+vx = {PAPER_CONDITION.vx}
+"tires.rear.mu" = {ROAD_MU}
+"tires.front.mu" = "tires.rear.mu"
+"""
+with tempfile.TemporaryDirectory() as folder:
+    out = pathlib.Path(folder) / "road.h5"
+    t = time.perf_counter()
+    build_atlas(parse_spec(road_text), out, progress=False)
+    print(f"atlas of μ ∈ {ROAD_MU} built in {time.perf_counter() - t:.0f} s")
+    road = Lookup.open(out)
+B, R = np.meshgrid(beta_grid, r_grid, indexing="ij")
+dry = road.classify(B, R, params={"tires.rear.mu": 1.0}).label == Label.STABLE
+wet = road.classify(B, R, params={"tires.rear.mu": 0.5}).label == Label.STABLE
+safe = road.classify_robust(B, R)
+worst = road.worst_case(B, R, over={"tires.rear.mu": (0.5, 1.0)})
+robust_stable = safe.label == Label.STABLE
+print(f"dry {dry.sum()}, wet {wet.sum()}, both {(dry & wet).sum()} grid points; "
+      f"stable for every μ (classify_robust) {robust_stable.sum()}, "
+      f"of them confident {(robust_stable & safe.confident).sum()}; "
+      f"robust_region's guarded set {rob.stable.sum()}")
+assert np.all(dry[robust_stable] & wet[robust_stable])      # inside both regions
+assert np.all(worst.label[robust_stable] == Label.STABLE)   # and STABLE at the worst μ
+fig, ax = plt.subplots(figsize=(5.5, 4.5))
+for mask, colour, label in ((dry, "tab:blue", "μ = 1.0 (dry)"), (wet, "tab:orange", "μ = 0.5 (wet)"),
+                            (robust_stable, "tab:green", "atlas: stable for every μ"),
+                            (rob.stable, "tab:red", "robust_region (guarded)")):
+    ax.contour(beta_grid, r_grid, mask.T.astype(float), levels=[0.5], colors=colour)
+    ax.plot([], [], color=colour, label=label)
+ax.set_xlabel("β_r [rad]")
+ax.set_ylabel("r [rad/s]")
+ax.legend(loc="upper right", fontsize=8)
+gallery.save_figure(fig, "robust_atlas_mu")
+
+# %% [markdown]
 # ## A sensitivity atlas: how the parameters move the boundary over a sweep
 #
 # An atlas sweep can store, per condition, the derivatives of its surfaces (area, δ_c, r_lo and
@@ -281,13 +347,8 @@ gallery.save_figure(fig, "robust_region_mu")
 # map shows ∂r_hi/∂p over (β_r, v_x) (`pendjax atlas plot --sensitivity`).
 
 # %%
-import tempfile
-import pathlib
-
 from pendjax.atlas import elasticities, store
-from pendjax.atlas.build import build_atlas
 from pendjax.atlas.plot import plot_sensitivity
-from pendjax.atlas.spec import parse_spec
 
 REAR_MU = "tires.rear.mu"
 SENS_N = 64 if FULL else 24                      # state-grid points per axis

@@ -21,7 +21,7 @@ EXPECTED = {
                            "beta_vs_beta_r.png", "stability_labels.png"],
     "03_stability_surfaces": ["fig06_delta.png", "fig06_vx.png", "fig06_slip.png",
                               "fig06_load_shift.png", "fig06_surfaces.csv", "fig06_envelopes.png"],
-    "04_sensitivity": ["sensitivity_elasticities.png", "calibration.csv",
+    "04_sensitivity": ["sensitivity_elasticities.png", "calibration.csv", "robust_atlas_mu.png",
                        "sensitivity_atlas_d_r_hi.png"],
     "05_pendulum_turn": ["fig11_comparison.png", "fig12_13_stability.png", "fig14_agility.png",
                          "table3.csv"],
