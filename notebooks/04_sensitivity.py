@@ -258,16 +258,23 @@ for v, n in zip(rob.values[:, 0], counts["sampled"]):
 print(f"  stable at every sample: {counts['intersection']}, robust (guarded): {counts['robust']}")
 assert np.all(rob.sampled >= rob.stable[None])      # inside every sampled region
 beta_grid, r_grid = rgrid.axes()
-fig, ax = plt.subplots(figsize=(5.5, 4.5))
-for mask, colour, label in ((rob.sampled[-1], "tab:blue", "μ = 1.0 (dry)"),
-                            (rob.sampled[0], "tab:orange", "μ = 0.5 (wet)"),
-                            (rob.stable, "tab:green", "stable for all μ ∈ [0.5, 1.0]")):
-    ax.contour(beta_grid, r_grid, mask.T.astype(float), levels=[0.5], colors=colour)
-    ax.plot([], [], color=colour, label=label)
-ax.set_xlabel("β_r [rad]")
-ax.set_ylabel("r [rad/s]")
-ax.legend(loc="upper right", fontsize=8)
-gallery.save_figure(fig, "robust_region_mu")
+
+
+def draw_regions(regions, name: str) -> None:
+    """The edges of the (β_r, r) grid masks `regions` ((mask, colour, label), ...), saved as `name`."""
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    for mask, colour, label in regions:
+        ax.contour(beta_grid, r_grid, mask.T.astype(float), levels=[0.5], colors=colour)
+        ax.plot([], [], color=colour, label=label)
+    ax.set_xlabel("β_r [rad]")
+    ax.set_ylabel("r [rad/s]")
+    ax.legend(loc="upper right", fontsize=8)
+    gallery.save_figure(fig, name)
+
+
+draw_regions(((rob.sampled[-1], "tab:blue", "μ = 1.0 (dry)"),
+              (rob.sampled[0], "tab:orange", "μ = 0.5 (wet)"),
+              (rob.stable, "tab:green", "stable for all μ ∈ [0.5, 1.0]")), "robust_region_mu")
 
 # %% [markdown]
 # ### The same question to an atlas
@@ -289,18 +296,24 @@ from pendjax.atlas.build import build_atlas
 from pendjax.atlas.lookup import Label, Lookup
 from pendjax.atlas.spec import parse_spec
 
-ROAD_MU = "{ start = 0.5, stop = 1.0, num = 3 }" if FULL else "[0.5, 1.0]"  # the samples above
-road_text = f"""
-title = "the road's friction as a parameter axis"
+
+def spec_head(title: str, n: int) -> str:
+    """The car, the n x n state grid and the numerics of this notebook's atlas specs (TOML)."""
+    return f"""
+title = "{title}"
 [vehicle]
 preset = "ford_explorer"
 tire = "magic"
 [grid]
-beta_r = {{ start = -0.5, stop = 0.5, num = {ROBUST_N} }}
-r = {{ start = -1.5, stop = 1.5, num = {ROBUST_N} }}
+beta_r = {{ start = -0.5, stop = 0.5, num = {n} }}
+r = {{ start = -1.5, stop = 1.5, num = {n} }}
 [numerics]
 method = "both"
-chunk = 1
+"""
+
+
+ROAD_MU = "{ start = 0.5, stop = 1.0, num = 3 }" if FULL else "[0.5, 1.0]"  # the samples above
+road_text = spec_head("the road's friction as a parameter axis", ROBUST_N) + f"""chunk = 1
 [sweep.road]
 vx = {PAPER_CONDITION.vx}
 "tires.rear.mu" = {ROAD_MU}
@@ -324,16 +337,9 @@ print(f"dry {dry.sum()}, wet {wet.sum()}, both {(dry & wet).sum()} grid points; 
       f"robust_region's guarded set {rob.stable.sum()}")
 assert np.all(dry[robust_stable] & wet[robust_stable])      # inside both regions
 assert np.all(worst.label[robust_stable] == Label.STABLE)   # and STABLE at the worst μ
-fig, ax = plt.subplots(figsize=(5.5, 4.5))
-for mask, colour, label in ((dry, "tab:blue", "μ = 1.0 (dry)"), (wet, "tab:orange", "μ = 0.5 (wet)"),
-                            (robust_stable, "tab:green", "atlas: stable for every μ"),
-                            (rob.stable, "tab:red", "robust_region (guarded)")):
-    ax.contour(beta_grid, r_grid, mask.T.astype(float), levels=[0.5], colors=colour)
-    ax.plot([], [], color=colour, label=label)
-ax.set_xlabel("β_r [rad]")
-ax.set_ylabel("r [rad/s]")
-ax.legend(loc="upper right", fontsize=8)
-gallery.save_figure(fig, "robust_atlas_mu")
+draw_regions(((dry, "tab:blue", "μ = 1.0 (dry)"), (wet, "tab:orange", "μ = 0.5 (wet)"),
+              (robust_stable, "tab:green", "atlas: stable for every μ"),
+              (rob.stable, "tab:red", "robust_region (guarded)")), "robust_atlas_mu")
 
 # %% [markdown]
 # ## A sensitivity atlas: how the parameters move the boundary over a sweep
@@ -353,17 +359,7 @@ from pendjax.atlas.plot import plot_sensitivity
 REAR_MU = "tires.rear.mu"
 SENS_N = 64 if FULL else 24                      # state-grid points per axis
 SENS_VX = "{ start = 10.0, stop = 40.0, num = 7 }" if FULL else "[15.0, 25.0]"
-spec_text = f"""
-title = "sensitivity atlas of the Magic Formula substitute"
-[vehicle]
-preset = "ford_explorer"
-tire = "magic"
-[grid]
-beta_r = {{ start = -0.5, stop = 0.5, num = {SENS_N} }}
-r = {{ start = -1.5, stop = 1.5, num = {SENS_N} }}
-[numerics]
-method = "both"
-chunk = 4
+spec_text = spec_head("sensitivity atlas of the Magic Formula substitute", SENS_N) + f"""chunk = 4
 [sweep.vx]
 vx = {SENS_VX}
 [sweep.vx.sensitivity]
