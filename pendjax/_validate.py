@@ -40,6 +40,10 @@ PHYSICAL_BOUNDS = MappingProxyType({b.name: b for b in (
     Axis("mf_curvature", "E", "1", "Magic Formula curvature factor", -1e3, 1.0, _BOTH),
     Axis("mf_coefficient", "p", "1", "Magic Formula load-dependence, shift or weighting "
          "coefficient", -1e4, 1e4, _BOTH),
+    Axis("tir_scale", "λ", "1", "a .tir scaling factor of a shape, stiffness, friction or load",
+         0.0, 1e3, (False, True)),
+    Axis("tir_scale_signed", "λ", "1", "a .tir scaling factor of a curvature or shift", -1e3, 1e3,
+         _BOTH),
     Axis("bristle_stiffness", "σ_0", "1/m", "LuGre bristle stiffness", 0.0, 1e6, (False, True)),
     Axis("bristle_damping", "σ_2", "s/m", "LuGre viscous damping", 0.0, 1e3, _BOTH),
     Axis("slip_speed", "v_s", "m/s", "Stribeck slip speed", 0.0, 1e3, (False, True)),
@@ -62,6 +66,8 @@ bounds (`check_physical`); the forward speed's range is `conventions.VX`. Units 
 | mf_shape (C, Cx) | 1 | (0, 10] |
 | mf_curvature (E, Ex) | 1 | [-1e3, 1] |
 | mf_coefficient (the other MF numbers) | 1 | [-1e4, 1e4] |
+| tir_scale (LMUY, LKY, LFZO, ...: `MFScaling`) | 1 | (0, 1e3] |
+| tir_scale_signed (LEY, LHY, LVY, ...) | 1 | [-1e3, 1e3] |
 | bristle_stiffness (σ_0x, σ_0y) | 1/m | (0, 1e6] |
 | bristle_damping (σ_2x, σ_2y) | s/m | [0, 1e3] |
 | slip_speed (v_s) | m/s | (0, 1e3] |

@@ -8,8 +8,9 @@ names `pendjax.sensitivity.sensitivity_table` prints and an atlas stores: `vehic
 (`canonical` turns it into the stored spelling). Only fields that hold
 a number are parameters: static fields (`MagicFormula.mf_slips`), sub-models and optional fields
 left at `None` are not. The scaling factors of a .tir file are folded into the coefficients when
-the file is read (`pendjax.tires.mf_from_tir`), so they are not leaves: vary the coefficient
-they scale (LMUY scales `mu` and `load.mu_dfz`).
+the file is read (`pendjax.tires.mf_from_tir`), unless the tire keeps them as its `scaling`
+(`MagicFormula.from_tir(..., scaling=True)`; an atlas spec does so for an axle whose factors a
+sweep names): then each is a parameter, `tires.rear.scaling.LMUY` (dimensionless).
 
 `get_parameter`, `set_parameter` (`eqx.tree_at`; the owner's checks run again on a concrete value,
 and a traced value passes through, so a parameter can be a traced leaf of one compiled program)
@@ -145,7 +146,9 @@ def _quantities(owner) -> dict:
 def parameter_axis(model, path: str) -> Axis:
     """The parameter `path` of `model` as an `Axis`: `name` the path (`canonical`), the
     quantity's `symbol`, `units` and physical range (`PHYSICAL_BOUNDS`), and `long_name` "<owner>: <quantity>
-    (<field>)", e.g. `rear tire: friction coefficient (mu)`. Where the owner records no
+    (<field>)", e.g. `rear tire: friction coefficient (mu)` (the owner's `LONG_NAMES` entry
+    for the quantity where it has one: `rear tire scaling: scale of the F_y peak friction
+    (LMUY)`). Where the owner records no
     quantity for the field, the symbol is the field's name, the units are "unknown" and the
     range is unbounded."""
     owner, name = _resolve(model, path)
@@ -156,7 +159,8 @@ def parameter_axis(model, path: str) -> Axis:
     if quantity is None:
         return Axis(path, name, "unknown", f"{where}: {type(owner).__name__}.{name}")
     bound = PHYSICAL_BOUNDS[quantity]
-    return Axis(path, bound.symbol, bound.units, f"{where}: {bound.long_name} ({name})",
+    long_name = getattr(type(owner), "LONG_NAMES", {}).get(name, bound.long_name)
+    return Axis(path, bound.symbol, bound.units, f"{where}: {long_name} ({name})",
                 bound.lo, bound.hi, bound.closed)
 
 

@@ -166,8 +166,8 @@ def fake_sensitivity(task, spec, rng, parameters: int):
 
 
 def write_fake_sensitivity(path, text):
-    """A synthetic atlas of the spec `text` (with sensitivity datasets) at `path`: `fake` and
-    `fake_sensitivity` arrays; returns {(sweep, job): {var: full array}}."""
+    """A synthetic atlas of the spec `text` at `path`: `fake` arrays, and `fake_sensitivity`
+    ones for a sweep with sensitivity datasets; returns {(sweep, job): {var: full array}}."""
     spec = parse_spec(text)
     part = atlas_build.part_path(path)
     rng = np.random.default_rng(1)
@@ -177,8 +177,9 @@ def write_fake_sensitivity(path, text):
                                   model=spec.model()) as writer:
         for task in atlas_build.chunk_tasks(spec):
             sweep = spec.sweep(task.sweep)
-            arrays = {**fake(task, spec, rng),
-                      **fake_sensitivity(task, spec, rng, len(sweep.sensitivity))}
+            arrays = fake(task, spec, rng)
+            if sweep.sensitivity:
+                arrays.update(fake_sensitivity(task, spec, rng, len(sweep.sensitivity)))
             writer.write(task.sweep, task.job, task.index[: task.size], arrays)
             for k, v in arrays.items():
                 expected.setdefault((task.sweep, task.job), {}).setdefault(k, []).append(v)

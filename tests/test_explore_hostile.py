@@ -119,6 +119,16 @@ def test_a_css_class_of_a_sweep_name_is_one_token_and_keeps_a_plain_name():
     assert all(t.replace("-", "").isalnum() for t in tokens), tokens
 
 
+def test_a_parameter_path_is_a_readable_css_token_without_dots():
+    # a "." in a class name is read by a CSS selector as the start of another class
+    assert figures.css_name("tires.rear.mu") == "tires--rear--mu"
+    assert figures.css_name("vehicle.lf") == "vehicle--lf"
+    names = ["tires.rear.mu", "tires--rear--mu", "tires-rear-mu", "x-61", "a", "a.b.", ".a", "a..b"]
+    tokens = [figures.css_name(n) for n in names]
+    assert len(set(tokens)) == len(names), tokens
+    assert all("." not in t and t.replace("-", "").replace("_", "").isalnum() for t in tokens), tokens
+
+
 # -- the page in Chromium -------------------------------------------------------------------------
 
 

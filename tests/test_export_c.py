@@ -174,3 +174,22 @@ def test_the_documented_example_compiles_and_answers_as_lookup(tmp_path):
     want = Lookup.open(atlas).classify(0.05, 0.2, delta=0.0, vx=25.0, slip_f=0.0, slip_r=0.0,
                                        load_shift=0.0)
     assert (int(status), int(label), float(margin)) == (0, int(want.label), want.margin)
+
+
+def test_a_sweep_with_a_parameter_axis_is_refused_naming_it(tmp_path, capsys):
+    from atlas_files import write_fake_sensitivity
+    from helpers import ROOT
+
+    tiny = (ROOT / "atlas" / "tiny.toml").read_text()
+    text = tiny[: tiny.index("[sweep.")] + ('[sweep.lf]\n"vehicle.lf" = [1.1, 1.5]\n'
+                                           '[sweep.v]\nvx = [20.0, 30.0]\n')
+    atlas = tmp_path / "lf.h5"
+    write_fake_sensitivity(atlas, text)
+    with pytest.raises(export_c.ExportError, match=r"sweep 'lf' has the parameter axis "
+                       r"'vehicle\.lf': the C export answers the five condition axes only"):
+        export_c.export(atlas, tmp_path / "c")
+    assert not (tmp_path / "c").exists()
+    assert main(["atlas", "export", str(atlas), "--c", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pendjax: error: ") and "'vehicle.lf'" in err and err.count("\n") == 1
+    assert main(["atlas", "export", str(atlas), "--c", str(tmp_path / "c"), "--sweep", "v"]) == 0

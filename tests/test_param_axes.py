@@ -1,6 +1,7 @@
 """Parameter axes: a model parameter swept in an atlas spec, built with traced leaves, stored with
 its unit and long name, read by xarray, plotted and queried like a condition."""
 
+import dataclasses
 import json
 import pathlib
 
@@ -17,9 +18,10 @@ from pendjax.atlas.lookup import Lookup
 from pendjax.atlas.plot import plot_sweep
 from pendjax.atlas.query import Atlas
 from pendjax.atlas.spec import parse_spec
+from pendjax.conventions import CONDITION_NAMES
 from pendjax.parampath import set_parameter
 
-from atlas_files import as_older, write_fake
+from atlas_files import as_older, write_fake, write_fake_sensitivity
 from helpers import compiled
 
 TINY = (pathlib.Path(__file__).resolve().parents[1] / "atlas" / "tiny.toml").read_text()
@@ -166,7 +168,10 @@ def test_the_explorer_shows_a_parameter_axis_as_a_slider(mu_atlas, tmp_path):
     direct = Lookup.open(mu_atlas).classify(b, r, group="mu", params={"tires.rear.mu": 0.8})
     np.testing.assert_array_equal(np.asarray(labels).reshape(direct.label.shape), direct.label)
     out = page.write_explorer(mu_atlas, tmp_path / "mu.html")
-    assert "tires.rear.mu [1]" in out.read_text(encoding="utf-8")
+    text = out.read_text(encoding="utf-8")
+    assert "tires.rear.mu [1]" in text
+    # the slider's CSS class names the path without its dots (a selector would split it there)
+    assert "pendjax-slider-mu-tires--rear--mu" in text and "pendjax-slider-mu-tires.rear" not in text
 
 
 # -- queries ------------------------------------------------------------------------------------
@@ -232,3 +237,139 @@ def test_a_sweep_of_16_mu_values_compiles_nothing_beyond_its_first_chunk(mu_atla
     assert compiled() == before
     with store.open_atlas(tmp_path / "mu16.h5") as f:
         assert f["mu"].shape[0] == 16 and np.all(np.isfinite(f["mu"].read("area")))
+
+
+# -- units of a parameter in the answers, and the load shift of each node's car ------------------
+
+LF_SWEEP = HEAD + '[sweep.lf]\n"vehicle.lf" = [1.1, 1.5]\nvx = [20.0, 30.0]\n'
+
+
+def test_a_parameter_with_a_unit_is_named_with_it_where_an_answer_was_computed(tmp_path, capsys):
+    path = tmp_path / "lf.h5"
+    write_fake_sensitivity(path, LF_SWEEP)
+    lookup = Lookup.open(path)
+    answer = lookup.classify(0.0, 0.1, vx=25.0, params={"vehicle.lf": 1.2}, group="lf")
+    assert answer.where().endswith("vx 25 m/s, slip_f 0, slip_r 0, load_shift 0, vehicle.lf 1.2 m")
+    clipped = lookup.classify(0.0, 0.1, vx=25.0, params={"vehicle.lf": 1.7}, group="lf",
+                              out_of_range="clip")
+    assert "clipped onto it: vehicle.lf 1.7 → 1.5 m" in clipped.where()
+    assert "vehicle.lf 2 values 1.1…1.5 m" in repr(lookup)   # was a KeyError
+    jax_answer = Atlas.open(path).classify(0.0, 0.1, vx=25.0, params={"vehicle.lf": 1.2}, group="lf")
+    assert jax_answer.where() == answer.where()
+    assert cli.main(["atlas", "query", str(path), "--beta-r", "0", "--r", "0.1", "--vx", "25",
+                     "--group", "lf", "--param", "vehicle.lf=1.2"]) == 0
+    assert "vehicle.lf 1.2 m)" in capsys.readouterr().out
+    assert cli.main(["atlas", "info", str(path)]) == 0
+    assert "vehicle.lf (2) 1.1…1.5 m" in capsys.readouterr().out
+
+
+def test_the_load_shift_is_checked_against_the_car_of_every_lf_node():
+    # tiny.toml's car: l_f = 1.3, l_r = 1.5 m, ΔF in (-0.4643, 0.5357); with l_f = 2.5 m the
+    # limits are (-2.5/4, 1.5/4) = (-0.625, 0.375), with l_f = 0.6 m (-0.2857, 0.7143)
+    with pytest.raises(SpecError, match=r"sweep\.s\.load_shift: must be in \(-0\.625, 0\.375\) "
+                       r"for this vehicle .* at vehicle\.lf = 2\.5 m, got 0\.4"):
+        parse_spec(HEAD + '[sweep.s]\n"vehicle.lf" = [1.3, 2.5]\nload_shift = 0.4\n')
+    with pytest.raises(SpecError, match=r"at vehicle\.lf = 0\.6 m, got -0\.4"):
+        parse_spec(HEAD + '[sweep.s]\n"vehicle.lf" = [0.6, 1.3]\nload_shift = -0.4\n')
+    # a shift that the base car refuses but every node of the sweep accepts
+    with pytest.raises(SpecError, match=r"must be in \(-0\.4643, 0\.5357\).*got -0\.55"):
+        parse_spec(HEAD + '[sweep.s]\nload_shift = -0.55\n')
+    spec = parse_spec(HEAD + '[sweep.s]\n"vehicle.lf" = [2.5, 3.0]\nload_shift = -0.55\n')
+    assert spec.sweeps[0].paths == ("vehicle.lf",)
+
+
+# -- a .tir scaling factor as a parameter axis ----------------------------------------------------
+
+TIR = pathlib.Path(__file__).resolve().parent / "data" / "tir" / "externdata_sample.tir"
+TIR_SWEEP = """
+vehicle = { m = 1600.0, Iz = 2600.0, lf = 1.2, lr = 1.4, h = 0.5 }
+tires.front = { tir = "tyre.tir", side = "left" }
+grid = { beta_r = { start = -0.5, stop = 0.5, num = 12 }, r = { start = -1.5, stop = 1.5, num = 12 } }
+numerics = { chunk = 2, critical = false }
+[sweep.lmuy]
+vx = 25.0
+"tires.rear.scaling.LMUY" = VALUES
+"""
+
+
+def _tir_sweep(folder, values, lmuy=None):
+    """The spec file of `TIR_SWEEP` in `folder` (its .tir beside it, with LMUY = `lmuy` written
+    into the file when given)."""
+    text = TIR.read_text(encoding="latin-1")
+    if lmuy is not None:
+        assert "LMUY                     = 1 " in text
+        text = text.replace("LMUY                     = 1 ", f"LMUY = {lmuy!r} ")
+    (folder / "tyre.tir").write_text(text, encoding="latin-1")
+    path = folder / "car.toml"
+    path.write_text(TIR_SWEEP.replace("VALUES", repr(list(values))))
+    return path
+
+
+@pytest.mark.slow
+def test_a_sweep_over_a_tir_scaling_factor_is_the_file_with_it_edited_and_compiles_once(tmp_path):
+    from pendjax.atlas.spec import load_spec
+    from pendjax.tires import MagicFormula
+
+    first = load_spec(_tir_sweep(tmp_path, [1.0]))
+    assert first.model().rear.scaling is not None and first.model().front.scaling is None
+    atlas_build.build_atlas(first, tmp_path / "first.h5", progress=False)
+    before = compiled()
+    values = [0.8, 0.9, 1.1]
+    spec = load_spec(_tir_sweep(tmp_path, values))
+    atlas_build.build_atlas(spec, tmp_path / "lmuy.h5", progress=False)
+    assert compiled() == before   # the other factors' values ran the first build's programs
+    with store.open_atlas(tmp_path / "lmuy.h5") as f:
+        s = f["lmuy"]
+        labels, area, r_hi = s.read("labels"), s.read("area"), s.read("r_hi")
+        assert s.units("tires.rear.scaling.LMUY") == "1"
+        assert s.long_name("tires.rear.scaling.LMUY") == ("rear tire scaling: scale of the F_y "
+                                                          "peak friction (LMUY)")
+    base = first.model()
+    for k, lmuy in enumerate(values):
+        d = tmp_path / f"edited{k}"
+        d.mkdir()
+        _tir_sweep(d, [1.0], lmuy=lmuy)
+        rear = MagicFormula.from_tir(d / "tyre.tir", "left")   # the factor folded in when read
+        assert float(rear.mu) == pytest.approx(lmuy * float(base.front.mu), rel=1e-14)
+        model = dataclasses.replace(base, rear=rear)
+        direct = pj.stable_region(model, pj.Condition(delta=0.0, vx=25.0, slip_f=0.0, slip_r=0.0,
+                                                      load_shift=0.0), options=spec.numerics.region)
+        np.testing.assert_array_equal(labels[k].reshape(direct.labels.shape), direct.labels)
+        assert area[k].item() == pytest.approx(float(direct.summary.area), rel=1e-12)
+        np.testing.assert_allclose(r_hi[k].reshape(-1), direct.summary.r_hi, rtol=1e-9, atol=1e-12)
+    assert area[0].item() < area[2].item()   # more rear grip: a larger stable region
+
+
+@pytest.mark.slow
+def test_the_live_explorer_slides_a_parameter_axis(tmp_path):
+    import concurrent.futures
+
+    from bokeh.document import Document
+    from bokeh.models import Slider
+
+    from pendjax.explore.live import LiveRegions, LiveSource, Session, initial_condition
+
+    path = tmp_path / "mu.toml"
+    path.write_text(MU)
+    source = LiveSource(path)
+    regions = LiveRegions(source.spec, 12)
+    cond = initial_condition(source.spec.sweep("mu"))
+    assert cond["tires.rear.mu"] == 0.6 and cond["vx"] == 25.0   # the first value: no nominal
+    cond["tires.rear.mu"] = 0.75
+    mu = np.asarray(0.75)   # a 0-d array, as the live map sets it: the same compiled program
+    direct = pj.stable_region(set_parameter(source.spec.model(), "tires.rear.mu", mu),
+                              pj.Condition(**{k: cond[k] for k in CONDITION_NAMES}),
+                              regions.grid, options=source.spec.numerics.region)
+    np.testing.assert_array_equal(regions.region(cond).labels, direct.labels)
+    first = regions.columns(cond, {"sweep": "mu", "seq": 0})
+    assert "tires.rear.mu = 0.75" in first["readout"]
+
+    class NoWork(concurrent.futures.Executor):
+        def submit(self, fn, *args, **kwargs):
+            raise AssertionError("no region is computed here")
+
+    session = Session(Document(), source, regions, NoWork(), "mu", first)
+    (slider,) = [m for m in session.sliders.children if isinstance(m, Slider)]
+    assert slider.title == "tires.rear.mu [1]"
+    assert slider.css_classes == ["pendjax-slider-live-tires--rear--mu"]
+    assert session.condition()["tires.rear.mu"] == slider.value

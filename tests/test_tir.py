@@ -312,3 +312,78 @@ def test_a_later_copy_of_a_section_is_still_checked_line_by_line(tmp_path):
     with pytest.raises(ValueError, match=rf"tyre\.tir:{len(text.splitlines())}: \[DIMENSION\] "
                                          r"WIDTH: malformed value"):
         read_tir(write_tir(tmp_path, text))
+
+
+# -- scaling factors kept as parameters ------------------------------------------------------------
+
+FACTORS = {"LFZO": 1.1, "LCX": 0.95, "LMUX": 0.9, "LEX": 0.8, "LKX": 1.2, "LHX": 1.5, "LVX": 0.7,
+           "LCY": 1.05, "LMUY": 0.85, "LEY": 0.9, "LKY": 1.1, "LHY": 1.3, "LVY": 0.6,
+           "LXAL": 1.2, "LYKA": 0.8, "LVYKA": 1.4}
+"""Every scaling factor the Magic Formula reads, each moved away from 1."""
+
+
+def with_factors(text: str, factors: dict) -> str:
+    """The .tir `text` with each [SCALING_COEFFICIENTS] key of `factors` set to its value."""
+    import re
+
+    for key, value in factors.items():
+        line = re.compile(rf"(?mi)^\s*{key}\s*=.*$")
+        text = (line.sub(f"{key} = {value!r}", text) if line.search(text) else
+                text.replace("[SCALING_COEFFICIENTS]", f"[SCALING_COEFFICIENTS]\n{key} = {value!r}"))
+    return text
+
+
+@pytest.mark.parametrize("name", ["externdata_sample.tir", "chrono_mf_185_80R14.tir"])
+def test_scaling_factors_as_leaves_give_the_forces_of_the_file_with_them_edited(tmp_path, name):
+    import dataclasses
+
+    text = (TIR_DATA / name).read_text(encoding="latin-1")
+    folded = MagicFormula.from_tir(TIR_DATA / name)
+    kept = MagicFormula.from_tir(TIR_DATA / name, scaling=True)
+    assert kept.scaling is not None and folded.scaling is None and kept.gx is not None
+    edited = MagicFormula.from_tir(write_tir(tmp_path, with_factors(text, FACTORS)))
+    moved = dataclasses.replace(kept, scaling=dataclasses.replace(kept.scaling, **FACTORS))
+    a, s = jnp.asarray(ALPHA)[:, None], jnp.asarray(slip_ratio(KAPPA))[None, :]
+    for Fz in (2000.0, 4000.0, 6500.0):
+        for want, got in ((folded, kept), (edited, moved)):
+            np.testing.assert_allclose(got.forces(a, s, Fz, 20.0), want.forces(a, s, Fz, 20.0),
+                                       rtol=1e-11, atol=1e-8)
+            np.testing.assert_allclose(got.pure_lateral(a, Fz), want.pure_lateral(a, Fz),
+                                       rtol=1e-11, atol=1e-8)
+    assert not np.allclose(moved.forces(a, s, 4000.0, 20.0), kept.forces(a, s, 4000.0, 20.0))
+
+
+def test_scaled_leaves_match_pacejkas_equations_with_the_factors(tmp_path):
+    """Against the independent implementation of `tests/pacejka.py`, which reads the factors."""
+    import dataclasses
+
+    path = write_tir(tmp_path, MF52)
+    kept = MagicFormula.from_tir(path, scaling=True)
+    moved = dataclasses.replace(kept, scaling=dataclasses.replace(kept.scaling, **FACTORS))
+    p = {**file_keys(path), **FACTORS}
+    s = jnp.asarray(slip_ratio(KAPPA))
+    for Fz in (2000.0, 4000.0, 6000.0):
+        _, Fy_ref, _ = mf_pure(p, -ALPHA, 0.0, Fz)
+        Fx_ref, _, _ = mf_pure(p, 0.0, KAPPA, Fz)
+        np.testing.assert_allclose(moved.pure_lateral(jnp.asarray(ALPHA), Fz), Fy_ref, rtol=1e-11,
+                                   atol=1e-8)
+        np.testing.assert_allclose(moved.pure_longitudinal(s, Fz), Fx_ref, rtol=1e-11, atol=1e-8)
+
+
+def test_a_scaling_factor_is_a_dimensionless_parameter_with_a_long_name():
+    from pendjax.parampath import parameter_axis, parameter_paths, set_parameter
+
+    tire = MagicFormula.from_tir(TIR_DATA / "externdata_sample.tir", scaling=True)
+    model = pj.RearSlipModel(vehicle=pj.Vehicle(m=1600.0, Iz=2600.0, lf=1.2, lr=1.4), front=tire,
+                            rear=tire)
+    assert "tires.rear.scaling.LMUY" in parameter_paths(model)
+    axis = parameter_axis(model, "tires.rear.scaling.LMUY")
+    assert (axis.units, axis.long_name) == ("1", "rear tire scaling: scale of the F_y peak "
+                                                 "friction (LMUY)")
+    assert float(set_parameter(model, "rear.scaling.LKY", 0.9).rear.scaling.LKY) == 0.9
+    with pytest.raises(ValueError, match=r"MFScaling\.LMUY must be > 0, got -0\.5"):
+        set_parameter(model, "tires.rear.scaling.LMUY", -0.5)
+    with pytest.raises(ValueError, match=r"MFScaling\.LHY must be in \[-1000, 1000\]"):
+        set_parameter(model, "tires.rear.scaling.LHY", 5e3)
+    with pytest.raises(ValueError, match=r"MagicFormula\.scaling needs load"):
+        MagicFormula(B=10.0, C=1.9, E=0.9, scaling=tire.scaling)

@@ -11,7 +11,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .. import _display
-from .. import conventions as cv
 from ..conventions import CONDITION_NAMES, Label
 from .layout import TOL, SweepMeta
 
@@ -72,8 +71,7 @@ class _Answered:
         meta, beta_r, cond, nominal = self._where
         given = dict(zip(CONDITION_NAMES, cond)) if isinstance(cond, tuple) else cond
         condition, moved = _used(self)
-        unit = lambda name: ("" if name not in cv.AXES or cv.AXES[name].units == "1"
-                             else f" {cv.AXES[name].units}")  # a parameter: no unit here
+        unit = lambda name: "" if meta.unit(name) in ("", "1") else f" {meta.unit(name)}"
         at = [f"{k} {v:.6g}{unit(k)}" + (" (nominal)" if k in nominal else "")
               for k, v in condition.items()]
         b0, b1 = meta.beta_r[0], meta.beta_r[-1]

@@ -160,7 +160,7 @@ class SweepContents:
         lines = [f"{type(self).__name__} of {source}: {len(metas)} sweep(s){grid}{default}"]
         width = max((len(m.name) for m in metas), default=0)
         for m in metas:
-            axes = [f"{d} {len(a)} values {a[0]:.6g}…{a[-1]:.6g}{_unit(cv.AXES[d].units)}"
+            axes = [f"{d} {len(a)} values {a[0]:.6g}…{a[-1]:.6g}{_unit(m.unit(d))}"
                     for d, a in zip(m.varying, m.axes)]
             axes += [f"{follower} = {lead} (tied)" for follower, lead in m.ties]
             size = int(np.prod([len(a) for a in m.axes], dtype=np.int64))

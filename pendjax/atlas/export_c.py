@@ -441,7 +441,8 @@ def export(path, directory, sweeps=None, prefix: str = "pjx",
     all) into the existing folder `directory` (`file_names(prefix)`, each written whole or not at
     all); returns their paths. `envelope`: also each node's stable-handling envelope of at most
     this many half-planes (`envelope_c`). Raises `AtlasError` for a file that is no sound atlas,
-    `ExportError` for an unknown sweep or a rule without a C translation."""
+    `ExportError` for an unknown sweep, a sweep with a parameter axis (not exported: the C
+    interface takes the five conditions) or a rule without a C translation."""
     with open_atlas(path) as atlas:
         attrs, order = atlas.attrs, atlas.sweeps
         provenance = {k: attrs[k] for k in PROVENANCE if k in attrs}
@@ -450,6 +451,12 @@ def export(path, directory, sweeps=None, prefix: str = "pjx",
         if unknown:
             raise ExportError(f"no sweep {unknown[0]!r} in {path}; it has {', '.join(order)}")
         chosen = [s for s in order if sweeps is None or s in sweeps]
+        for s in chosen:
+            paths = [d for d in (*atlas[s].dims, *atlas[s].ties) if "." in d]
+            if paths:
+                raise ExportError(f"sweep {s!r} has the parameter axis {paths[0]!r}: the C export "
+                                  "answers the five condition axes only; export the other sweeps "
+                                  "(--sweep NAME)")
         tables = None if envelope is None else [envelope_c.sweep_table(atlas[s], envelope)
                                                 for s in chosen]
     everything = read_sweeps(path)

@@ -41,6 +41,7 @@ class SweepMeta:
     - `zero`: the fields (rows of `Data.rows`) that are +0.0 at every node (a sweep without
       UNDECIDED points or limit cycles: 4 of its 8 fields): their interpolation is +0.0 exactly
       at any finite query, so the rule reads nothing of them (`rule.blend`).
+    - `units`: parameter axis (path) → its stored units (`unit` gives any axis's).
     """
 
     name: str
@@ -56,6 +57,13 @@ class SweepMeta:
     steps: tuple[float | None, ...]
     nominal: tuple[tuple[str, float], ...] = tuple(cv.NOMINAL.items())
     zero: tuple[int, ...] = ()
+    units: tuple[tuple[str, str], ...] = ()
+
+    def unit(self, name: str) -> str:
+        """The units of a condition axis (`conventions.AXES`) or of a parameter axis of the sweep
+        (as stored; "" where the sweep has no such axis)."""
+        axis = cv.AXES.get(name)
+        return axis.units if axis is not None else dict(self.units).get(name, "")
 
     @functools.cached_property
     def limits(self) -> tuple[tuple[float, float], ...]:
@@ -198,7 +206,8 @@ def load(sweep, nominal: dict | None = None) -> tuple[SweepMeta, Data]:
                      steps=tuple(inv for inv, _ in guesses),
                      nominal=tuple({**cv.NOMINAL, **(nominal or {})}.items()),
                      zero=tuple(k for k, c in enumerate(columns)
-                                if not np.any(c) and not np.any(np.signbit(c))))
+                                if not np.any(c) and not np.any(np.signbit(c))),
+                     units=tuple((d, sweep.units(d)) for d in (*sweep.dims, *sweep.ties) if "." in d))
     return meta, Data(axes=axes, beta_r=beta_r, rows=np.stack(columns),
                       cells=tuple(table for _, table in guesses), error=error,
                       widths=tuple(np.append(np.diff(a), np.nan) for a in (*axes, beta_r)))

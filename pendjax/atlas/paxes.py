@@ -9,6 +9,8 @@ or it names another parameter axis of the sweep, which ties the two (`"tires.fro
 before the condition dimensions, so the conditions of one parameter value are contiguous in the
 sweep's C order and the build cuts its chunks inside them (`blocks`): each chunk sets its one
 parameter value into the model as a traced leaf, and the whole sweep runs the same programs.
+The load shifts of a sweep that varies l_f or l_r are checked against each node's car
+(`check_load_shift`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import math
 
 import numpy as np
 
+from .. import conventions as cv
 from ..parampath import canonical, parameter_axis
 from .errors import SpecError
 
@@ -66,6 +69,27 @@ def check_parameters(model, sweep) -> None:
         if np.any(bad):
             raise SpecError(f"{where}: {axis.long_name} must be {axis.allowed}, got "
                             f"{float(values[bad][0])!r}")
+
+
+def check_load_shift(model, sweep) -> None:
+    """Refuse a load shift that unloads an axle of the car at some parameter node of `sweep`: the
+    limits (`conventions.load_shift_limits`) are those of each node's l_f and l_r where the
+    sweep varies `vehicle.lf` or `vehicle.lr`, else the model's."""
+    dims = [d for d in sweep.dims if d in sweep.paths]
+    mesh = dict(zip(dims, (m.ravel() for m in np.meshgrid(*(sweep.values[d] for d in dims),
+                                                          indexing="ij"))))
+    at = {p: mesh[sweep.ties.get(p, p)] for p in ("vehicle.lf", "vehicle.lr") if p in sweep.paths}
+    v = model.vehicle
+    lf, lr = np.broadcast_arrays(at.get("vehicle.lf", v.lf), at.get("vehicle.lr", v.lr))
+    lo, hi = (np.atleast_1d(np.asarray(b, np.float64)) for b in cv.load_shift_limits(lf, lr))
+    shift = sweep.values["load_shift"]
+    bad = (shift[None, :] <= lo[:, None]) | (shift[None, :] >= hi[:, None])
+    if np.any(bad):
+        node, k = (int(i[0]) for i in np.nonzero(bad))
+        where = "".join(f" at {p} = {float(np.atleast_1d(v)[node]):.6g} m" for p, v in at.items())
+        raise SpecError(f"sweep.{sweep.name}.load_shift: must be "
+                        f"{cv.load_shift_allowed(float(lo[node]), float(hi[node]))}{where}, "
+                        f"got {float(shift[k])!r}")
 
 
 def block(sweep, job_dims: tuple[str, ...], job_shape: tuple[int, ...]) -> int:

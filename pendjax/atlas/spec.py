@@ -26,6 +26,7 @@ from .. import conventions as cv
 from .. import presets
 from ..grid import StateGrid
 from ..options import RegionOptions
+from ..parampath import canonical
 from . import derivatives, paxes, refinement
 from . import spec_values as sv
 from .errors import SpecError
@@ -319,8 +320,12 @@ class AtlasSpec:
         raise SpecError(f"no sweep {name!r}; this spec has {', '.join(s.name for s in self.sweeps)}")
 
     def model(self):
-        """The `RearSlipModel` the spec describes (preset and/or explicit vehicle, tires)."""
-        return _model(self.vehicle, self.tires, self.tire_files)
+        """The `RearSlipModel` the spec describes (preset and/or explicit vehicle, tires); a .tir
+        tire keeps its scaling factors as parameters (`MagicFormula.from_tir(..., scaling=True)`)
+        where a sweep names one of them (`tires.rear.scaling.LMUY`), else folds them in."""
+        named = [canonical(p) for s in self.sweeps for p in (*s.paths, *s.sensitivity)]
+        kept = {a for a in ("front", "rear") if any(p.startswith(f"tires.{a}.scaling.") for p in named)}
+        return _model(self.vehicle, self.tires, self.tire_files, kept)
 
 
 def _grid(table) -> StateGrid:
@@ -450,7 +455,7 @@ def _vehicle(table, tires: Mapping) -> dict:
     return table
 
 
-def _model(vehicle: Mapping, tires: Mapping, tire_files: Mapping):
+def _model(vehicle: Mapping, tires: Mapping, tire_files: Mapping, kept=frozenset()):
     """Build the model; constructor errors are re-raised as SpecError naming the spec key."""
     import inspect
 
@@ -489,7 +494,8 @@ def _model(vehicle: Mapping, tires: Mapping, tire_files: Mapping):
                 from ..tires import MagicFormula, parse_tir
 
                 file = tire_files[spec["tir"]]
-                built[axle] = MagicFormula.from_tir(parse_tir(file.text, file.name), spec.get("side"))
+                built[axle] = MagicFormula.from_tir(parse_tir(file.text, file.name), spec.get("side"),
+                                                    scaling=axle in kept)
             else:
                 params = {k: float(v) for k, v in spec.items() if k != "model"}
                 built[axle] = _tire_class(spec["model"], key)(**params)
@@ -571,22 +577,12 @@ def parse_spec(text: str, source: str = "<string>", *, check_model: bool = True,
     if check_model:
         model = spec.model()
         for s in spec.sweeps:
-            _check_load_shift(model, s)
+            paxes.check_load_shift(model, s)
             paxes.check_parameters(model, s)
             if s.sensitivity:
                 derivatives.check(model, f"sweep.{s.name}.{derivatives.KEY}", s.sensitivity,
                                   spec.numerics.region.method)
     return spec
-
-
-def _check_load_shift(model, sweep: Sweep) -> None:
-    v = model.vehicle
-    lo, hi = (float(b) for b in cv.load_shift_limits(v.lf, v.lr))
-    shift = sweep.values["load_shift"]
-    bad = (shift <= lo) | (shift >= hi)
-    if np.any(bad):
-        raise SpecError(f"sweep.{sweep.name}.load_shift: must be {cv.load_shift_allowed(lo, hi)}, "
-                        f"got {float(shift[bad][0])!r}")
 
 
 def load_spec(path, *, check_model: bool = True) -> AtlasSpec:

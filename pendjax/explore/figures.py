@@ -51,10 +51,17 @@ def js(code: str, **args):
 
 
 def css_name(name: str) -> str:
-    """`name` (a sweep's, from the file) as a CSS class token: kept where it is letters, digits,
-    '_' and '-' (a spec's sweep names are), else "x-" and the hex of its UTF-8 bytes, so no
-    text from a file can break or reach out of the page's class attributes."""
-    return name if re.fullmatch(r"[A-Za-z0-9_-]+", name) else "x-" + name.encode().hex()
+    """`name` (a sweep's from the file, an axis's or a parameter path) as one CSS class token,
+    distinct names giving distinct tokens: a plain name (letters, digits, '_' and '-', no "--",
+    not starting "x-": a spec's sweep names and the condition axes) as it is; a parameter path
+    ("tires.rear.mu", whose dots a CSS selector would read as classes) with each "." written
+    "--" ("tires--rear--mu"); anything else "x-" and the hex of its UTF-8 bytes, so no text from
+    a file can break or reach out of the page's class attributes."""
+    if re.fullmatch(r"[A-Za-z0-9_-]+", name) and "--" not in name and not name.startswith("x-"):
+        return name
+    if re.fullmatch(r"[A-Za-z0-9_]+(\.[A-Za-z0-9_]+)+", name):
+        return name.replace(".", "--")
+    return "x-" + name.encode().hex()
 
 
 def html_div(text: str, **kwargs):

@@ -3,7 +3,8 @@
 `LiveSource(path)` reads what to explore: a TOML spec, or an atlas (its stored spec, and its nodes
 to show beside the live region). `serve(source, ...)` runs the app on 127.0.0.1 (loopback only,
 unless another `host` is given): per sweep of the spec, one continuous slider per varying axis
-over the sweep's range; each move computes `pendjax.stable_region` at that condition on a small
+over the sweep's range (a parameter axis too: its value is set into the model as a 0-d array,
+so its moves share one compiled program); each move computes `pendjax.stable_region` at that condition on a small
 grid (`LIVE_GRID`² points over the spec's window, with the spec's numerics) and shows it with the
 figures of `pendjax.explore.figures`, beside the nearest stored node when an atlas is given.
 
@@ -44,7 +45,7 @@ from ..atlas.spec import AtlasSpec, load_spec
 from ..atlas.store import open_atlas
 from ..atlas.tire_files import stored_spec
 from ..envelope import DEFAULT_K
-from .figures import html_div, js, map_figure, store_data
+from .figures import css_name, html_div, js, map_figure, store_data
 from .nodes import SweepNodes, clipping_words, display_codes, node_columns
 
 LIVE_GRID = 48
@@ -78,9 +79,10 @@ class LiveSource:
 
 
 def initial_condition(sweep) -> dict[str, float]:
-    """The condition first shown for a spec's `Sweep`: each axis at its value nearest nominal
-    (ties follow their leaders)."""
-    out = {d: float(v[np.argmin(np.abs(v - cv.NOMINAL[d]))]) for d, v in sweep.values.items()}
+    """The condition first shown for a spec's `Sweep`: each axis at its value nearest nominal, a
+    parameter axis at its first value (it has no nominal; ties follow their leaders)."""
+    out = {d: float(v[np.argmin(np.abs(v - cv.NOMINAL[d]))] if d in cv.NOMINAL else v[0])
+           for d, v in sweep.values.items()}
     out.update({f: out[lead] for f, lead in sweep.ties.items()})
     return out
 
@@ -97,8 +99,25 @@ class LiveRegions:
         self.grid = StateGrid((*window.beta_r, n), (*window.r, n))
         self.beta_r, self.r = (np.asarray(a, float) for a in self.grid.axes())
 
+    def units(self, path: str) -> str:
+        """The units of the model parameter `path` (`parampath.parameter_axis`)."""
+        from ..parampath import parameter_axis
+
+        return parameter_axis(self.model, path).units
+
+    def car(self, cond: dict):
+        """The spec's model with the parameter axes of `cond` (its dotted keys) set, as 0-d
+        arrays: every value runs the same compiled programs."""
+        import jax.numpy as jnp
+
+        from ..parampath import set_parameters
+
+        dtype = jnp.dtype(self.spec.numerics.dtype)
+        params = {k: jnp.asarray(v, dtype) for k, v in cond.items() if "." in k}
+        return set_parameters(self.model, params) if params else self.model
+
     def region(self, cond: dict):
-        """The `Region` at `cond` (the five axes, SI units)."""
+        """The `Region` at `cond` (the five axes, SI units, and the sweep's parameter axes)."""
         import jax.numpy as jnp
 
         from ..params import Condition
@@ -106,7 +125,7 @@ class LiveRegions:
 
         dtype = jnp.dtype(self.spec.numerics.dtype)
         condition = Condition(**{k: jnp.asarray(cond[k], dtype) for k in cv.CONDITION_NAMES})
-        return stable_region(self.model, condition, self.grid, options=self.spec.numerics.region)
+        return stable_region(self.car(cond), condition, self.grid, options=self.spec.numerics.region)
 
     def columns(self, cond: dict, state: dict) -> dict:
         """The live map's node at `cond` (`nodes.node_columns`, with the region's inscribed
@@ -124,7 +143,8 @@ class LiveRegions:
         exists = bool(np.any(kind == cv.EquilibriumKind.STABLE))
         codes = display_codes(np.asarray(reg.labels), exists)
         try:
-            handling = handling_envelope(self.model, Condition(**cond))
+            handling = handling_envelope(self.car(cond), Condition(
+                **{k: cond[k] for k in cv.CONDITION_NAMES}))
         except ValueError:  # the rear tire has no force peak: no Beal–Gerdes rectangle
             handling = None
         state = {**state, "condition": cond, "seconds": time.perf_counter() - start}
@@ -194,10 +214,11 @@ class Session:
         for d in sweep.varying:
             values = sweep.values[d]
             followers = [f for f, lead in sweep.ties.items() if lead == d]
-            title = " = ".join(cv.AXES[a].symbol for a in (d, *followers)) + f" [{cv.AXES[d].units}]"
+            title = " = ".join(cv.AXES[a].symbol if a in cv.AXES else a for a in (d, *followers))
+            title += f" [{cv.AXES[d].units if d in cv.AXES else self.regions.units(d)}]"
             s = Slider(start=float(values.min()), end=float(values.max()), value=cond[d],
                        step=float(values.max() - values.min()) / 100, title=title, format="0.[0000]",
-                       width=300, css_classes=[f"pendjax-slider-live-{d}"])
+                       width=300, css_classes=[f"pendjax-slider-live-{css_name(d)}"])
             s.on_change("value_throttled", lambda attr, old, new: self.request())
             sliders.append(s)
         self.sliders.children = sliders

@@ -75,7 +75,7 @@ def sweep_panel(nodes: SweepNodes, total_grid: tuple[int, int]):
                       f"{html.escape(nodes.description or 'sweep')} — {nodes.size} condition(s); "
                       f"map: {note}", width=900, css_classes=[f"pendjax-note-{css}"])
     index = nodes.index(start)
-    sliders = [_slider(s, index[s.name], f"pendjax-slider-{css}-{s.name}")
+    sliders = [_slider(s, index[s.name], f"pendjax-slider-{css}-{css_name(s.name)}")
                for s in nodes.sliders]
     summary = html_div(first["readout"], width=420, css_classes=[f"pendjax-summary-{css}"])
     alongs = [along_figure(s, first, index[s.name]) for s in nodes.sliders]

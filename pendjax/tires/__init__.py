@@ -14,6 +14,7 @@ from .magic import MF52Load as MF52Load
 from .magic import MFCombinedX as MFCombinedX
 from .magic import MFCombinedY as MFCombinedY
 from .magic import magic_formula_from_tir as magic_formula_from_tir
+from .mf_scaling import MFScaling as MFScaling
 from .tir import TirFile as TirFile
 from .tir import parse_tir as parse_tir
 from .tir import read_tir as read_tir

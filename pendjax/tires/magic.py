@@ -32,6 +32,7 @@ fall back to zero at large slip and C > 2 reverses its sign there.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from types import MappingProxyType
 from typing import ClassVar
 
@@ -43,7 +44,8 @@ import numpy as np
 from .._validate import check, check_physical
 from ..fastmath import EXACT
 from .base import AbstractTire
-from .mf_from_tir import magic_formula_parameters
+from .mf_from_tir import magic_formula_parameters, scaling_factors, unscaled
+from .mf_scaling import MFScaling
 from .tir import TirFile, read_tir
 
 _KAPPA_DENOMINATOR_MIN = 1e-6
@@ -279,6 +281,10 @@ class MagicFormula(AbstractTire):
       values at its nominal load), or `None`: fixed coefficients, force linear in F_z.
     - `gx`, `gy`: `MFCombinedX` / `MFCombinedY` weighting functions for combined slip, or `None`
       (default): that component by the similarity method (module docstring).
+    - `scaling`: an `MFScaling` (the scaling factors of a .tir file, `pendjax.tires.mf_scaling`),
+      multiplied into the coefficients where the tire is evaluated (`scaled`), or `None`
+      (default): the coefficients are used as given. With `scaling` the coefficients are the
+      file's unscaled ones, and `load`, `Bx`, `Cx`, `Ex` and `load.mux` must be given.
     - `mf_slips` (static): `False` (default): the formula takes pendjax's slip angle α and slip
       ratio s as they are (docs/model.md §4). `True`: it takes MF-Tyre's slips, α* = tan α and the
       practical slip κ = (R_w ω − u)/u, which is κ = s under braking and κ = s/(1 − s) in
@@ -298,6 +304,7 @@ class MagicFormula(AbstractTire):
     load: MF52Load | None = None
     gx: MFCombinedX | None = None
     gy: MFCombinedY | None = None
+    scaling: MFScaling | None = None
     mf_slips: bool = eqx.field(default=False, static=True)
     QUANTITIES: ClassVar = MappingProxyType({"B": "mf_stiffness", "C": "mf_shape",
                                              "E": "mf_curvature", "mu": "friction",
@@ -314,9 +321,18 @@ class MagicFormula(AbstractTire):
         check_physical("MagicFormula", self, self.QUANTITIES)
         if not isinstance(self.mf_slips, bool):
             raise TypeError(f"MagicFormula.mf_slips must be True or False, got {self.mf_slips!r}")
+        if self.scaling is not None:
+            if self.load is None or self.load.mux is None or None in (self.Bx, self.Cx, self.Ex):
+                raise ValueError("MagicFormula.scaling needs load (with mux), Bx, Cx and Ex: the "
+                                 "coefficients of a .tir file that its scaling factors multiply")
+            self.scaled()  # the scaled coefficients' checks (a traced value passes)
+
+    def scaled(self) -> MagicFormula:
+        """This tire with its `scaling` multiplied into the coefficients (itself without)."""
+        return self if self.scaling is None else self.scaling.apply(self)
 
     @classmethod
-    def from_tir(cls, source, side=None) -> MagicFormula:
+    def from_tir(cls, source, side=None, *, scaling: bool = False) -> MagicFormula:
         """The Magic Formula of a TeimOrbit tire property file at zero camber.
 
         **Arguments:**
@@ -324,6 +340,10 @@ class MagicFormula(AbstractTire):
         - `side`: None (the tire as the file describes it), 'left' or 'right' (mirrored when the
           file's TYRESIDE is the other side), or 'symmetric' (no conicity, ply-steer or other
           left/right asymmetry).
+        - `scaling`: False (default): the file's scaling factors are folded into the
+          coefficients. True: the coefficients are the file's unscaled ones and the factors are
+          kept as the tire's `scaling` (an `MFScaling`), parameters like the others
+          (`tires.rear.scaling.LMUY`); the forces are the same up to round-off.
 
         **Returns:** a `MagicFormula` with `load`, `gx` / `gy` where the file gives them, and
         `mf_slips=True`. See `pendjax.tires.mf_from_tir` for the keys read, the equations, the
@@ -334,11 +354,16 @@ class MagicFormula(AbstractTire):
         """
         tir = source if isinstance(source, TirFile) else read_tir(source)
         p = magic_formula_parameters(tir, side)
+        if scaling:  # checked with its factors above, read again without them
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # said by the first reading
+                p = magic_formula_parameters(unscaled(tir), side)
         try:  # a coefficient outside its physical range: name the file
+            factors = MFScaling(**scaling_factors(tir)) if scaling else None
             gx = None if p["gx"] is None else MFCombinedX(**p["gx"])
             gy = None if p["gy"] is None else MFCombinedY(**p["gy"])
             tire = cls(B=p["B"], C=p["C"], E=p["E"], mu=p["mu"], Bx=p["Bx"], Cx=p["Cx"],
-                       Ex=p["Ex"], load=MF52Load(**p["load"]), gx=gx, gy=gy,
+                       Ex=p["Ex"], load=MF52Load(**p["load"]), gx=gx, gy=gy, scaling=factors,
                        mf_slips=p["mf_slips"])
         except ValueError as err:
             raise ValueError(f"{tir.path}: {err} (from its coefficients; pendjax.tires."
@@ -378,12 +403,16 @@ class MagicFormula(AbstractTire):
 
     def pure_lateral(self, alpha, Fz, math=EXACT):
         """F_y0, N: the lateral force at slip angle `alpha` (rad), zero slip ratio and load `Fz`."""
+        if self.scaling is not None:
+            return self.scaled().pure_lateral(alpha, Fz, math)
         a, _ = self._slips(alpha, 0.0, math)
         B, C, E, D, SH, SV = self._lateral(a, Fz, math)
         return D * _sin_curve(B * (a + SH), C, E, math) + SV
 
     def pure_longitudinal(self, slip, Fz, math=EXACT):
         """F_x0, N: the longitudinal force at slip ratio `slip`, zero slip angle and load `Fz`."""
+        if self.scaling is not None:
+            return self.scaled().pure_longitudinal(slip, Fz, math)
         _, k = self._slips(0.0, slip, math)
         B, C, E, D, SH, SV = self._longitudinal(k, Fz, math)
         return D * _sin_curve(B * (k + SH), C, E, math) + SV
@@ -391,6 +420,8 @@ class MagicFormula(AbstractTire):
     def forces(self, alpha, slip, Fz, vx, math=EXACT):
         """(F_x, F_y), N, at slip angle `alpha` (rad), slip ratio `slip`, load `Fz` (N); see the
         class and module docstrings. `vx` is not used."""
+        if self.scaling is not None:
+            return self.scaled().forces(alpha, slip, Fz, vx, math)
         del vx
         a, k = self._slips(alpha, slip, math)
         Bx, Cx, Ex, Dx, SHx, SVx = self._longitudinal(k, Fz, math)

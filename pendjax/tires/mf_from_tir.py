@@ -345,6 +345,23 @@ def _parameters(tir: _ReadLog, side) -> dict:
                 load=load, gx=gx, gy=gy, transform=transform)
 
 
+SCALING_KEYS = ("LFZO", "LCX", "LMUX", "LEX", "LKX", "LHX", "LVX", "LCY", "LMUY", "LEY", "LKY",
+                "LHY", "LVY", "LXAL", "LYKA", "LVYKA")
+"""The [SCALING_COEFFICIENTS] read (the module docstring's equations say what each scales)."""
+
+
+def scaling_factors(tir: TirFile) -> dict:
+    """Key → the value of each of `SCALING_KEYS` in the file (1 where absent); ValueError naming
+    the file and key for one that is not a finite number."""
+    r = _Reader(_ReadLog(tir))
+    return {key: r.scale(key) for key in SCALING_KEYS}
+
+
+def unscaled(tir: TirFile) -> TirFile:
+    """The file without its [SCALING_COEFFICIENTS] (every factor 1), repeats not recorded."""
+    return TirFile(tir.path, {k: v for k, v in tir.sections.items() if k != _SCALE}, tir.tables)
+
+
 def _warn_pressure(tir: _ReadLog, version: str) -> None:
     """Warn when an MF 6.x file's inflation pressure differs from its nominal one (not modelled)."""
     if not version.startswith("6"):
