@@ -291,3 +291,79 @@ def test_the_explorer_shows_d_r_hi_beside_the_label_map(tmp_path):
     write_fake_sensitivity(plain, sensitivity_spec(vx="[15.0, 20.0]", parameters=()))
     doc = explore_page.explorer_document(plain)
     assert not [m for m in doc.select({"type": ColumnDataSource}) if "d_r_hi" in m.data]
+
+
+# -- with a parameter axis, and in an adaptive sweep ----------------------------------------------
+
+
+def _per_node(sweep, name, nodes: int):
+    """A variable of a sweep that varies one dimension as (node,) or (node, values): its fixed
+    dimensions (all of size 1) dropped, the rest (grid, `wrt`) flattened."""
+    data = sweep.read(name).reshape(nodes, -1)
+    return data[:, 0] if data.shape[1] == 1 else data
+
+
+@pytest.mark.slow
+def test_a_sensitivity_sweep_along_a_parameter_axis_differentiates_each_nodes_car(tmp_path):
+    """The rear μ swept over μ ± h with the sensitivity datasets: at the middle node ∂area/∂μ and
+    ∂δ_c/∂μ are the central differences of its neighbours (2 %), each node's elasticity uses its
+    own μ, and the lower node's derivatives are the single-condition sensitivity of its car."""
+    import pendjax as pj
+    from pendjax.options import ContinuationOptions
+    from pendjax.parampath import set_parameter
+    from pendjax.sensitivity import (critical_steering_angle, region_area, sensitivity,
+                                     sensitivity_table)
+
+    h = REL * MU
+    mus = [MU - h, MU, MU + h]
+    text = sensitivity_spec(vx="[25.0]").replace("vx = [25.0]\n",
+                                                 f'vx = [25.0]\n"{REAR_MU}" = {mus!r}\n', 1)
+    spec = parse_spec(text)
+    assert spec.sweep("v").paths == (REAR_MU,) and spec.sweep("v").sensitivity == (REAR_MU, LF)
+    with store.open_atlas(built(tmp_path / "mu.h5", text)) as f:
+        s = f["v"]
+        got = {k: _per_node(s, k, 3) for k in ("labels", "area", "delta_c", "d_area", "e_area",
+                                              "d_delta_c")}
+    for k in (0, 2):
+        np.testing.assert_array_equal(got["labels"][k], got["labels"][1])   # no grid point moved
+    fd_area = (got["area"][2] - got["area"][0]) / (2 * h)
+    fd_dc = (got["delta_c"][2] - got["delta_c"][0]) / (2 * h)
+    assert got["d_area"][1, 0] == pytest.approx(fd_area, rel=0.02)
+    assert got["d_delta_c"][1, 0] == pytest.approx(fd_dc, rel=0.02)
+    for k, mu in enumerate(mus):   # e = (p/s)·d with the node's p (a base μ is off by 1e-4)
+        assert got["e_area"][k, 0] == pytest.approx(got["d_area"][k, 0] * mu / got["area"][k],
+                                                    rel=1e-12)
+    model = set_parameter(spec.model(), REAR_MU, mus[0])
+    cond = pj.Condition(delta=0.0, vx=25.0, slip_f=0.0, slip_r=0.0, load_shift=0.0)
+    for quantity, grads in ((region_area(options=spec.numerics.region), "d_area"),
+                            (critical_steering_angle(options=ContinuationOptions(
+                                window=spec.grid.window)), "d_delta_c")):
+        rows = {r.name: r.gradient for r in sensitivity_table(sensitivity(quantity, model, cond))}
+        np.testing.assert_allclose([rows[REAR_MU], rows[LF]], got[grads][0], rtol=1e-8,
+                                   err_msg=grads)
+
+
+@pytest.mark.slow
+def test_an_adaptive_sweep_stores_the_derivatives_of_its_inserted_nodes(tmp_path):
+    """A sensitivity sweep over v_x ∈ {15, 25} m/s refined by one node: that node's ∂area/∂μ and
+    ∂δ_c/∂μ are the central differences of two separate plain builds at its v_x (2 %)."""
+    text = (sensitivity_spec() + '[sweep.v.refine]\naxes = ["vx"]\ntolerance = 1e-9\n'
+            "max_nodes = 1\n")
+    with store.open_atlas(built(tmp_path / "adaptive.h5", text)) as f:
+        s = f["v"]
+        vx = s.axis("vx")
+        assert s.refinement is not None and vx.size == 3
+        d_area, d_dc = _per_node(s, "d_area", 3), _per_node(s, "d_delta_c", 3)
+        labels = _per_node(s, "labels", 3)
+    assert np.all(np.isfinite(d_area)) and np.all(np.isfinite(d_dc))
+    v = float(vx[1])
+    assert 15.0 < v < 25.0
+    h = REL * MU
+    got = {}
+    for sign in (1, -1):
+        plain = sensitivity_spec(vx=f"[{v!r}]", parameters=(), mu=MU + sign * h)
+        with store.open_atlas(built(tmp_path / f"mu{sign}.h5", plain)) as f:
+            np.testing.assert_array_equal(squeezed(f["v"], "labels")[0].reshape(-1), labels[1])
+            got[sign] = (float(squeezed(f["v"], "area")[0]), float(squeezed(f["v"], "delta_c")[0]))
+    assert d_area[1, 0] == pytest.approx((got[1][0] - got[-1][0]) / (2 * h), rel=0.02)
+    assert d_dc[1, 0] == pytest.approx((got[1][1] - got[-1][1]) / (2 * h), rel=0.02)
