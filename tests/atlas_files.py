@@ -190,8 +190,9 @@ def fake_sensitivity(task, spec, rng, parameters: int):
 
 
 def write_fake_sensitivity(path, text, smooth=False):
-    """A synthetic atlas of the spec `text` (with sensitivity datasets) at `path`: `fake` (of
-    `smooth`) and `fake_sensitivity` arrays; returns {(sweep, job): {var: full array}}."""
+    """A synthetic atlas of the spec `text` at `path`: `fake` arrays (of `smooth`), and
+    `fake_sensitivity` ones for a sweep with sensitivity datasets; returns
+    {(sweep, job): {var: full array}}."""
     spec = parse_spec(text)
     part = atlas_build.part_path(path)
     rng = np.random.default_rng(1)
@@ -201,8 +202,9 @@ def write_fake_sensitivity(path, text, smooth=False):
                                   model=spec.model()) as writer:
         for task in atlas_build.chunk_tasks(spec):
             sweep = spec.sweep(task.sweep)
-            arrays = {**fake(task, spec, rng, smooth),
-                      **fake_sensitivity(task, spec, rng, len(sweep.sensitivity))}
+            arrays = fake(task, spec, rng, smooth)
+            if sweep.sensitivity:
+                arrays.update(fake_sensitivity(task, spec, rng, len(sweep.sensitivity)))
             writer.write(task.sweep, task.job, task.index[: task.size], arrays)
             for k, v in arrays.items():
                 expected.setdefault((task.sweep, task.job), {}).setdefault(k, []).append(v)
