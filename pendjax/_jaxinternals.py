@@ -8,6 +8,9 @@ built on it, with one warning line, when a JAX release moves or drops the intern
   `<key>-atime` access times: `jax._src.lru_cache`), which `pendjax.cache` reads to give entries
   of a cache filled unbounded the access times JAX's bound needs. Without it the compilation
   cache stays on but unbounded (and so unlocked).
+- `jit_cache_size(fn)`: the compiled variants a `jax.jit` function holds (its private
+  `_cache_size()`), which `pendjax.region.programs.grid_variants` counts for the tests and tools
+  that check a program compiles once. Without it that counter is off (it returns None).
 
 Nothing else in pendjax imports `jax._src` or reads JAX's private attributes or files (a test
 greps for it). `switched_off()` says which features are off and why.
@@ -19,6 +22,7 @@ import logging
 
 TRACE_STORE = "the trace store (pendjax.tracestore)"
 CACHE_BOUND = "the compilation cache's bound (PENDJAX_CACHE_MAX_MB)"
+VARIANT_COUNTER = "the compiled-variant counter (pendjax.region.programs.grid_variants)"
 
 _off: dict[str, str] = {}  # feature → the error that switched it off
 _log = logging.getLogger(__name__)
@@ -75,3 +79,19 @@ def cache_layout() -> tuple[str, str] | None:
         _switch_off(CACHE_BOUND, TypeError(f"unexpected suffixes {layout!r}"))
         return None
     return layout
+
+
+def jit_cache_size(fn) -> int | None:
+    """The compiled variants in the cache of `fn`, a `jax.jit` function; None, with the variant
+    counter switched off, where this JAX's jit functions do not say."""
+    if VARIANT_COUNTER in _off:
+        return None
+    try:
+        size = fn._cache_size()
+    except (AttributeError, TypeError) as err:
+        _switch_off(VARIANT_COUNTER, err)
+        return None
+    if not isinstance(size, int) or size < 0:
+        _switch_off(VARIANT_COUNTER, TypeError(f"unexpected cache size {size!r}"))
+        return None
+    return size

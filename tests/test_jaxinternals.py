@@ -12,6 +12,7 @@ from jax._src import config as jax_config
 from jax._src import lru_cache
 
 from pendjax import _jaxinternals, cache, tracestore
+from pendjax.region import programs
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "pendjax"
 
@@ -35,7 +36,7 @@ def _warnings(caplog):
 
 def test_only_one_module_touches_jax_internals():
     users = sorted(str(p.relative_to(ROOT)) for p in ROOT.rglob("*.py")
-                   if any(s in p.read_text() for s in ("jax._src", "jax.api_util")))
+                   if any(s in p.read_text() for s in ("jax._src", "jax.api_util", "._cache_size")))
     assert users == ["_jaxinternals.py"]
 
 
@@ -90,3 +91,21 @@ def test_cache_bound_switches_off_without_the_file_layout(fresh, tmp_path, caplo
 
 def test_cache_layout_is_what_jax_writes():
     assert _jaxinternals.cache_layout() == ("-cache", "-atime")
+
+
+def test_variant_counter_counts_compiles_and_switches_off_without_the_cache_size(fresh, caplog):
+    """`grid_variants` counts one variant per new input shape, and is None (one warning line,
+    however often asked) where JAX's jit functions no longer say."""
+    f = jax.jit(lambda x: 2.0 * x)
+    fresh.setattr(programs, "LABEL_GRID", {"f": f})
+    assert programs.grid_variants() == 0
+    for n in (3, 4, 3):                                      # two shapes: two compiles
+        f(jnp.ones(n))
+    assert programs.grid_variants() == 2
+    fresh.setattr(programs, "LABEL_GRID", {"f": f, "g": lambda x: x})   # a jit without the count
+    caplog.set_level(logging.WARNING, logger=_jaxinternals.__name__)
+    assert programs.grid_variants() is None
+    assert programs.grid_variants() is None
+    lines = _warnings(caplog)
+    assert len(lines) == 1 and "variant counter" in lines[0].getMessage()
+    assert _jaxinternals.VARIANT_COUNTER in _jaxinternals.switched_off()

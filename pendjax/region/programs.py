@@ -13,6 +13,7 @@ from __future__ import annotations
 import equinox as eqx
 
 from .. import critical, equilibrium
+from .._jaxinternals import jit_cache_size
 from . import engine, points, queue, recheck, refine
 
 TRACED = {"prepare": engine._prepare.traced, "queue": queue.chunk_traces,
@@ -37,6 +38,8 @@ def traces() -> dict[str, int]:
     return {name: eqx.debug.get_num_traces(p) for name, p in TRACED.items()}
 
 
-def grid_variants() -> int:
-    """Compiled variants held by the jit caches of the `LABEL_GRID` programs, all together."""
-    return sum(getattr(p, "jitted", p)._cache_size() for p in LABEL_GRID.values())
+def grid_variants() -> int | None:
+    """Compiled variants held by the jit caches of the `LABEL_GRID` programs, all together; None
+    where this JAX does not say (`_jaxinternals.jit_cache_size`: one warning line)."""
+    sizes = [jit_cache_size(getattr(p, "jitted", p)) for p in LABEL_GRID.values()]
+    return None if None in sizes else sum(sizes)
