@@ -11,7 +11,7 @@ The cache directory, in order of precedence:
 The compiled programs are bounded: past `PENDJAX_CACHE_MAX_MB` megabytes (default 2048) the least
 recently used are deleted. Bounding the cache also makes JAX lock it (a `.lockfile` in the
 directory, through `filelock`) around every read and write, so processes sharing it (Dask
-workers, two builds, the δ_c side process) never read an entry another is still writing.
+workers, two builds) never read an entry another is still writing.
 
 Beside the compiled programs, `traces/` in that directory keeps the traced ones
 (`pendjax.tracestore`), so a second run does not trace the Python again either;

@@ -82,13 +82,11 @@ def add_build(sub) -> None:
     p = sub.add_parser("build", help="compute an atlas from a TOML sweep spec",
                        description="Compute the stability atlas of SPEC into an HDF5 file. The file "
                        "is written as OUT.part and renamed to OUT when complete; an interrupted "
-                       "build (by Ctrl-C, SIGTERM or SIGKILL: its side process and workers end "
-                       "with it) continues with --resume. While it runs the build holds the lock "
-                       "OUT.lock, so a second build of OUT is refused. A spec whose estimated memory "
-                       "or work exceeds the limits is refused before any work (raise them with "
-                       "PENDJAX_MAX_MEMORY, PENDJAX_MAX_JOBS). Without --dask or --workers, the δ_c "
-                       "job runs in a side process beside the region job (PENDJAX_SIDE_PROCESS=off "
-                       "or false, no, 0: in this process).")
+                       "build (by Ctrl-C, SIGTERM or SIGKILL) continues with --resume. While it "
+                       "runs the build holds the lock OUT.lock, so a second build of OUT is refused. "
+                       "A spec whose estimated memory or work exceeds the limits is refused before "
+                       "any work (raise them with PENDJAX_MAX_MEMORY, PENDJAX_MAX_JOBS). Without "
+                       "--dask or --workers, every chunk is computed in this process.")
     p.add_argument("spec", type=pathlib.Path, help="sweep specification (TOML, e.g. atlas/paper.toml)")
     p.add_argument("-o", "--output", type=pathlib.Path, default=None,
                    help="output file (default: SPEC with the suffix .h5)")
@@ -111,7 +109,8 @@ def run_build(args) -> int:
     import threading
 
     from .atlas import build_atlas, load_spec
-    from .atlas.build import check_build, local_executors, side_process_wanted
+    from ._interrupt import stop_as_ctrl_c
+    from .atlas.build import check_build
     from .atlas.worker import use_spec_dtype
     from .cache import use_host_cores
 
@@ -121,8 +120,9 @@ def run_build(args) -> int:
     out = check_build(spec, args.output or args.spec.with_suffix(".h5"))  # spares its inputs
     with contextlib.ExitStack() as stack:
         if threading.current_thread() is threading.main_thread():  # where Python runs handlers
-            stack.callback(signal.signal, signal.SIGTERM, signal.signal(signal.SIGTERM, _interrupt))
-        executor = local_executors(side_process=side_process_wanted())
+            for signum in (signal.SIGTERM, signal.SIGINT):
+                stack.callback(signal.signal, signum, signal.signal(signum, stop_as_ctrl_c))
+        executor = None  # every job in this process
         if args.dask or args.workers:
             from .atlas.cluster import dask_executor
 
@@ -146,12 +146,6 @@ def run_build(args) -> int:
     for line in undecided_warnings(report.path):
         print(line, file=sys.stderr)
     return 0
-
-
-def _interrupt(signum, frame):
-    """A SIGTERM handler: stop as Ctrl-C does (`KeyboardInterrupt`: the side process stops, the
-    chunks written are kept, one line)."""
-    raise KeyboardInterrupt
 
 
 # -- atlas info ------------------------------------------------------------------------------------

@@ -262,8 +262,7 @@ def cold_atlas(spec_path: pathlib.Path) -> dict:
     if done.returncode:
         sys.exit(f"bench_compile: the atlas build failed (exit {done.returncode}):\n"
                  f"{done.stdout}{done.stderr}")
-    return dict(spec=str(spec_path), seconds=seconds, side_process=os.environ.get("PENDJAX_SIDE_PROCESS"),
-                output=done.stdout.strip().splitlines()[-1:])
+    return dict(spec=str(spec_path), seconds=seconds, output=done.stdout.strip().splitlines()[-1:])
 
 
 def fmt(value, spec: str, width: int) -> str:

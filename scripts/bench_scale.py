@@ -21,8 +21,7 @@ Every number is printed with the machine's load average when it was measured.
    `--agree-n`², (b) against (a) point for point.
 3. Atlas: `pendjax atlas build atlas/paper.toml` in a fresh process with an empty cache (cold)
    and again (warm), and the UNDECIDED share of its grid points; the same two builds with the
-   trace store off (`PENDJAX_TRACE_STORE=off`, the compilation cache alone) and in one process
-   (`PENDJAX_SIDE_PROCESS=off`, no δ_c side process) as baselines.
+   trace store off (`PENDJAX_TRACE_STORE=off`, the compilation cache alone) as the baseline.
 4. Big: a 10⁴-condition × 256² spec (δ, v_x, slip, ΔF, 10 values each), a sample of its chunks
    each run twice (the first compiles what it needs), the build extrapolated from the second
    runs (stated as such, with the sample's standard error and the compiling the sample met).
@@ -172,16 +171,13 @@ def agree(n_cond: int, n: int):
 def atlas():
     """Cold and warm `pendjax atlas build` of the default spec in fresh processes, each with an
     empty cache at first: as users run it; with the trace store off (`PENDJAX_TRACE_STORE=off`:
-    the compilation cache alone, the baseline of `warm_ratio`); and in one process
-    (`PENDJAX_SIDE_PROCESS=off`: the δ_c job after the region job, the baseline of
-    `side_cold_ratio` and `side_warm_ratio`)."""
+    the compilation cache alone, the baseline of `cold_ratio` and `warm_ratio`)."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         h5 = pathlib.Path(tmp) / "paper.h5"
-        for prefix, traces, side in (("", "on", "on"), ("no_trace_store_", "off", "on"),
-                                     ("one_process_", "on", "off")):
+        for prefix, traces in (("", "on"), ("no_trace_store_", "off")):
             env = {**os.environ, "PENDJAX_CACHE_DIR": str(pathlib.Path(tmp) / f"cache-{prefix}"),
-                   "PENDJAX_TRACE_STORE": traces, "PENDJAX_SIDE_PROCESS": side}
+                   "PENDJAX_TRACE_STORE": traces}
             env.pop("JAX_COMPILATION_CACHE_DIR", None)
             for run in ("cold", "warm"):
                 lo, t = load(), time.perf_counter()
@@ -191,8 +187,6 @@ def atlas():
                 out[f"{prefix}{run}_s"], out[f"{prefix}{run}_load"] = time.perf_counter() - t, lo
         out["cold_ratio"] = out["no_trace_store_cold_s"] / out["cold_s"]
         out["warm_ratio"] = out["no_trace_store_warm_s"] / out["warm_s"]
-        out["side_cold_ratio"] = out["one_process_cold_s"] / out["cold_s"]
-        out["side_warm_ratio"] = out["one_process_warm_s"] / out["warm_s"]
         with open_atlas(h5) as f:
             points = undecided = 0
             for name in f.sweeps:

@@ -7,9 +7,6 @@ in-process (`pendjax.cli.main`) from turning it on. The processes the suite star
 kernels, CLI subprocesses) share one cache, `JAX_COMPILATION_CACHE_DIR` (default `.jax_cache/`
 in the repository), set in the environment only after this process's JAX has read its own, and
 bounded as `pendjax.cache` bounds its caches, so JAX locks it against torn reads between them.
-CLI builds keep their δ_c job in their own process (`PENDJAX_SIDE_PROCESS=off`): a side process
-would compile the δ_c program afresh for every build, where this process compiles it once;
-`test_atlas_build` and `test_cache` build with the side process.
 """
 
 import os
@@ -20,7 +17,6 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ["PENDJAX_CACHE_DIR"] = "off"
-os.environ["PENDJAX_SIDE_PROCESS"] = "off"
 _INHERITED_CACHE = os.environ.pop("JAX_COMPILATION_CACHE_DIR", None)
 
 import jax  # noqa: E402

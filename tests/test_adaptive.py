@@ -237,26 +237,28 @@ def test_a_build_killed_in_a_round_resumes_to_the_same_file(adaptive, tmp_path, 
 
 
 @pytest.mark.slow
-def test_the_side_process_computes_every_rounds_delta_c_and_compiles_once(tmp_path):
-    """δ_c of round 0 and of the blocks the rounds add run in one side process (held by the
-    build: its δ_c program compiles once), and the file is the one-process build's, bit for
-    bit; the process ends with the build."""
-    import multiprocessing
-
+def test_every_rounds_delta_c_is_the_plain_sweeps_on_the_final_nodes(tmp_path):
+    """δ_c of round 0 and of the blocks the rounds add are computed, each point once, and the
+    file is, bit for bit, a plain build's on the final nodes."""
+    base = (TINY.replace("num = 32", "num = 16").replace("chunk = 2", "chunk = 1"))
     spec = tmp_path / "adaptive_dc.toml"
-    spec.write_text(TINY.replace("num = 32", "num = 16").replace("chunk = 2", "chunk = 1")
-                    + '\n[sweep.slip.refine]\naxes = ["slip_f"]\ntolerance = 1e-6\n'
+    spec.write_text(base + '\n[sweep.slip.refine]\naxes = ["slip_f"]\ntolerance = 1e-6\n'
                     "max_nodes = 1\n")
-    executor = atlas_build.local_executors(side_process=True)
-    report = atlas_build.build_atlas(spec, tmp_path / "side.h5", executor=executor,
-                                     progress=False)
-    assert executor["critical"].started == 1 and not multiprocessing.active_children()
+    report = atlas_build.build_atlas(spec, tmp_path / "adaptive.h5", progress=False)
     # the steering sweep's one (δ_c does not depend on δ), round 0's two slips, round 1's one
     assert report.delta_c == 1 + 2 + 1
-    with store.open_atlas(tmp_path / "side.h5") as atlas:
-        assert atlas["slip"].axis("slip_f").size == 3
-    atlas_build.build_atlas(spec, tmp_path / "here.h5", progress=False)
-    assert_same_contents(tmp_path / "side.h5", tmp_path / "here.h5")
+    with store.open_atlas(tmp_path / "adaptive.h5") as atlas:
+        slips = atlas["slip"].axis("slip_f")
+    assert slips.size == 3 and slips[0] == 0.0 and slips[-1] == 0.1
+    plain = tmp_path / "plain.toml"
+    plain.write_text(base.replace("slip_f = [0.0, 0.1]", f"slip_f = {json.dumps(slips.tolist())}"))
+    atlas_build.build_atlas(plain, tmp_path / "plain.h5", progress=False)
+    a, b = contents(tmp_path / "adaptive.h5"), contents(tmp_path / "plain.h5")
+    assert {k for k in a if k != "/"} == {k for k in b if k != "/"}
+    assert any("delta_c" in k for k in a)
+    for k in a:
+        if k != "/":
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
 
 
 def test_check_classifier_measures_cells_with_the_specs_nodes():

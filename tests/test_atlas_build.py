@@ -1,16 +1,13 @@
 """Building atlases with the real region engine: the file holds the in-memory `stable_region`
-results, a build killed with SIGKILL resumes to the same contents, a Dask build and one with a side
-process equal the local one, and the CLI plots the Fig. 6 surfaces."""
+results, a build killed with SIGKILL resumes to the same contents, a Dask build equals the local
+one, and the CLI plots the Fig. 6 surfaces."""
 
-import dataclasses
-import multiprocessing
 import os
 import pathlib
 import signal
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -19,8 +16,7 @@ import xarray as xr
 import pendjax as pj
 from pendjax.atlas import build as atlas_build
 from pendjax.atlas import store
-from pendjax.atlas.errors import SpecError
-from pendjax.atlas.executors import InProcessExecutor, ProcessExecutor, WorkerLost
+from pendjax.atlas.executors import InProcessExecutor
 from pendjax.atlas.spec import load_spec, parse_spec
 from pendjax.cli import main
 from atlas_files import assert_same_contents
@@ -165,34 +161,6 @@ def test_dask_build_equals_local_build(small, tmp_path, jax_cache):
     assert_same_contents(out, ref)
 
 
-def test_side_process_build_equals_one_process_build(tiny, tmp_path):
-    """The δ_c chunks computed in a spawned side process (`ProcessExecutor`: one CPU device, where
-    this process has two) give the file of the one-process build, bit for bit."""
-    out = tmp_path / "side.h5"
-    executor = atlas_build.local_executors(side_process=True)
-    report = atlas_build.build_atlas(TINY, out, executor=executor, progress=False)
-    assert report.conditions == 4 + 3
-    assert_same_contents(out, tiny)
-    assert not multiprocessing.active_children()    # the side process ended with the build
-
-
-def test_side_process_stops_with_its_caller_and_passes_its_errors_on():
-    spec = load_spec(TINY)
-    critical = [t for t in atlas_build.chunk_tasks(spec) if t.job == "critical"]
-    executor = ProcessExecutor()
-    results = executor.imap(atlas_build.run_task, spec.bundle(), critical)
-    task, arrays = next(results)
-    assert task is critical[0] and set(arrays) == {"delta_c", "delta_c_neg", "delta_c_reason",
-                                                   "delta_c_neg_reason"}
-    assert len(multiprocessing.active_children()) == 1
-    results.close()                                 # a caller that stops early
-    assert not multiprocessing.active_children()    # stops the side process
-    wrong = dataclasses.replace(critical[0], sweep="no_such_sweep")
-    with pytest.raises(SpecError, match="no sweep 'no_such_sweep'"):
-        list(executor.imap(atlas_build.run_task, spec.bundle(), [wrong]))
-    assert not multiprocessing.active_children()
-
-
 def test_cli_plots_fig6_surfaces_as_png(tiny, tmp_path, capsys):
     for style in ("surface", "lines", "map"):
         png = tmp_path / f"delta_{style}.png"
@@ -200,32 +168,6 @@ def test_cli_plots_fig6_surfaces_as_png(tiny, tmp_path, capsys):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert main(["atlas", "plot", str(tiny), "--sweep", "nope"]) == 2
     assert "no sweep 'nope'; it has delta, slip" in capsys.readouterr().err
-
-
-def kill_the_side_process():
-    """Kill this process's children as soon as one exists (its imports and compiling take
-    seconds)."""
-    while not (children := multiprocessing.active_children()):
-        time.sleep(0.02)
-    for child in children:
-        child.kill()
-
-
-def test_a_side_process_that_dies_is_an_error_not_a_hang(tmp_path):
-    spec = load_spec(TINY)
-    critical = [t for t in atlas_build.chunk_tasks(spec) if t.job == "critical"]
-    results = ProcessExecutor().imap(atlas_build.run_task, spec.bundle(), critical)
-    threading.Thread(target=kill_the_side_process, daemon=True).start()
-    with pytest.raises(WorkerLost, match="side process ended abruptly"):
-        list(results)
-    assert not multiprocessing.active_children()
-    # in a build: one error naming --resume, the file kept for it
-    out = tmp_path / "lost.h5"
-    threading.Thread(target=kill_the_side_process, daemon=True).start()
-    with pytest.raises(store.AtlasError, match="side process ended abruptly.*--resume"):
-        atlas_build.build_atlas(spec, out, executor={"critical": ProcessExecutor()},
-                                progress=False)
-    assert not multiprocessing.active_children() and atlas_build.part_path(out).exists()
 
 
 class Recording:

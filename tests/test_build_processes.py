@@ -1,7 +1,7 @@
-"""The processes and messages of `pendjax atlas build`: the δ_c side process dies with a build
-killed by SIGKILL or stopped by SIGTERM (no orphan holds the build's output pipes), the
-environment switches read every usual boolean spelling, a local Dask cluster opens no dashboard,
-and the progress bar counts chunks after a line saying that the programs compile.
+"""The processes and messages of `pendjax atlas build`: SIGTERM stops a build in one line (no
+process it started is left holding its output pipes), the environment switches read every usual
+boolean spelling and refuse any other in one line, a local Dask cluster opens no dashboard, and
+the progress bar counts chunks after a line saying that the programs compile.
 
 The waits below poll; their bounds (`LIVENESS_S`) are liveness bounds only, so a broken build
 fails instead of hanging the suite: nothing here is timed."""
@@ -18,8 +18,6 @@ import urllib.request
 import pytest
 
 from pendjax import _env, _progress
-from pendjax.atlas import build as atlas_build
-from pendjax.atlas import store
 from pendjax.cli import main
 from helpers import ROOT, TINY
 
@@ -29,8 +27,8 @@ LIVENESS_S = 600.0
 """The longest any wait below polls (a loaded machine imports JAX and compiles for minutes)."""
 
 DEATH_S = 60.0
-"""How long a side process may outlive its killed parent: it polls for its parent every 0.2 s
-and Linux kills it at once; a bound on liveness, not a timing."""
+"""How long a process the build started may outlive the build; a bound on liveness, not a
+timing."""
 
 SMALL_TINY = TINY.replace("num = 32", "num = 16")
 """atlas/tiny.toml on a 16 x 16 grid: in chunks of 2, the sweep `delta` (δ = 0, 0.04) is one
@@ -60,21 +58,6 @@ def living(procs):
     return out
 
 
-def computing_side_process(build: subprocess.Popen):
-    """The build's side process once it has started computing (JAX loaded: past its set-up), and
-    every process the build started by then; None while there is none yet."""
-    assert build.poll() is None, f"the build ended first: {build.communicate()}"
-    try:
-        children = psutil.Process(build.pid).children(recursive=True)
-        for child in children:
-            if "spawn_main" in " ".join(child.cmdline()) and any(
-                    "jaxlib" in m.path for m in child.memory_maps()):
-                return child, children
-    except psutil.NoSuchProcess:  # one of them ended while looked at: look again
-        pass
-    return None
-
-
 def read_to_end(stream, into: list) -> threading.Thread:
     """A thread that reads `stream` to its end (when no process holds its write end) into
     `into`."""
@@ -84,23 +67,26 @@ def read_to_end(stream, into: list) -> threading.Thread:
 
 
 @pytest.fixture
-def side_build(tmp_path):
-    """`pendjax atlas build` of SMALL_TINY with the side process on, its stdout and stderr read
-    through pipes (as `pendjax atlas build ... | tee log` would), once its side process computes:
-    (process, side process, every process it started, [stdout reader, stderr reader],
-    [[stdout], [stderr]] as the readers fill them). Whatever a failed test leaves is killed."""
+def computing_build(tmp_path):
+    """`pendjax atlas build` of SMALL_TINY, its stdout and stderr read through pipes (as
+    `pendjax atlas build ... | tee log` would), once its `.part` file is laid out (its SIGTERM
+    handler is set: the chunks compile now): (process, the processes it started by then,
+    [stdout reader, stderr reader], [[stdout], [stderr]] as the readers fill them). Whatever a
+    failed test leaves is killed."""
     spec = tmp_path / "tiny.toml"
     spec.write_text(SMALL_TINY)
     build = subprocess.Popen([sys.executable, "-m", "pendjax.cli", "atlas", "build", str(spec), "-o",
                               str(tmp_path / "tiny.h5"), "-q"], cwd=ROOT, text=True,
-                             env={**os.environ, "PENDJAX_SIDE_PROCESS": "on"},
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     texts = [[], []]
     readers = [read_to_end(build.stdout, texts[0]), read_to_end(build.stderr, texts[1])]
     started = []
     try:
-        side, started = poll(lambda: computing_side_process(build), LIVENESS_S, "the side process")
-        yield build, side, started, readers, texts
+        poll(lambda: build.poll() is not None or (tmp_path / "tiny.h5.part").exists(),
+             LIVENESS_S, "the build to lay its file out")
+        assert build.poll() is None, f"the build ended first: {build.communicate()}"
+        started = psutil.Process(build.pid).children(recursive=True)
+        yield build, started, readers, texts
     finally:
         build.kill()
         build.wait()
@@ -116,23 +102,47 @@ def assert_all_gone(started, readers):
         assert not reader.is_alive(), "a process still holds the build's output pipe"
 
 
-def test_a_killed_build_takes_its_side_process_along(side_build):
-    build, side, started, readers, _ = side_build
-    build.kill()
-    build.wait()
-    assert side in started
-    assert_all_gone(started, readers)
-
-
-def test_sigterm_stops_the_build_and_its_side_process_in_one_line(side_build):
-    build, side, started, readers, (stdout, stderr) = side_build
+def test_sigterm_stops_the_build_in_one_line(computing_build):
+    build, started, readers, (stdout, stderr) = computing_build
     build.terminate()
     poll(lambda: build.poll() is not None, LIVENESS_S, "the build to stop")
     assert_all_gone(started, readers)
-    assert build.returncode > 0                 # it stopped itself, not killed by the signal
+    assert build.returncode == 130, (build.returncode, stderr)  # it stopped itself, not killed
     assert "Traceback" not in stderr[0]
     assert stderr[0].strip().splitlines() == ["pendjax: interrupted; continue with --resume"]
     assert stdout == [""]
+
+
+def test_a_stop_inside_a_gc_callback_is_sent_again():
+    """Python ignores an exception raised in a garbage-collector callback (JAX has one): the
+    handler raises nothing there and sends the signal again; elsewhere it raises."""
+    import gc
+    import signal
+
+    from pendjax._interrupt import stop_as_ctrl_c
+
+    got = threading.Event()
+    outcome = []
+
+    def callback(phase, info):
+        if phase == "start" and not outcome:
+            try:
+                stop_as_ctrl_c(signal.SIGUSR1, sys._getframe())
+                outcome.append("returned")
+            except KeyboardInterrupt:
+                outcome.append("raised")
+
+    old = signal.signal(signal.SIGUSR1, lambda signum, frame: got.set())
+    gc.callbacks.append(callback)
+    try:
+        gc.collect()
+        assert outcome == ["returned"]
+        poll(got.is_set, LIVENESS_S, "the signal sent again")
+    finally:
+        gc.callbacks.remove(callback)
+        signal.signal(signal.SIGUSR1, old)
+    with pytest.raises(KeyboardInterrupt):
+        stop_as_ctrl_c(signal.SIGTERM, sys._getframe())
 
 
 # -- environment switches --------------------------------------------------------------------------
@@ -142,27 +152,29 @@ def test_sigterm_stops_the_build_and_its_side_process_in_one_line(side_build):
     ("on", True), ("ON", True), ("true", True), ("True", True), ("yes", True), ("1", True),
     (" true ", True), ("off", False), ("Off", False), ("false", False), ("FALSE", False),
     ("no", False), ("0", False), ("none", False), ("", False)])
-def test_the_side_process_switch_reads_every_boolean_spelling(monkeypatch, text, wanted):
-    monkeypatch.setenv("PENDJAX_SIDE_PROCESS", text)
-    assert atlas_build.side_process_wanted() is wanted
-    assert _env.flag("PENDJAX_SIDE_PROCESS", default=not wanted) is wanted
+def test_a_switch_reads_every_boolean_spelling(monkeypatch, text, wanted):
+    monkeypatch.setenv("PENDJAX_TRACE_STORE", text)
+    assert _env.flag("PENDJAX_TRACE_STORE", default=not wanted) is wanted
 
 
 def test_an_unset_switch_is_its_default(monkeypatch):
-    monkeypatch.delenv("PENDJAX_SIDE_PROCESS", raising=False)
-    assert atlas_build.side_process_wanted()
-    assert _env.flag("PENDJAX_SIDE_PROCESS", default=False) is False
+    monkeypatch.delenv("PENDJAX_TRACE_STORE", raising=False)
+    assert _env.flag("PENDJAX_TRACE_STORE", default=True) is True
+    assert _env.flag("PENDJAX_TRACE_STORE", default=False) is False
 
 
-def test_a_switch_that_is_no_boolean_is_refused_in_one_line(monkeypatch, tmp_path, capsys):
-    monkeypatch.setenv("PENDJAX_SIDE_PROCESS", "sometimes")
-    with pytest.raises(store.AtlasError, match=r"PENDJAX_SIDE_PROCESS='sometimes' is not a switch"):
-        atlas_build.side_process_wanted()
+def test_a_switch_that_is_no_boolean_is_refused_in_one_line(tmp_path):
+    """A build with a trace store switch that is no boolean (read as the cache is switched on:
+    in a process of its own) stops in one line naming it, before any work."""
     spec = tmp_path / "tiny.toml"
     spec.write_text(SMALL_TINY)
-    assert main(["atlas", "build", str(spec), "-q"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "PENDJAX_SIDE_PROCESS='sometimes'" in err and "off" in err
+    env = {**os.environ, "PENDJAX_CACHE_DIR": str(tmp_path / "cache"),
+           "PENDJAX_TRACE_STORE": "sometimes"}
+    done = subprocess.run([sys.executable, "-m", "pendjax.cli", "atlas", "build", str(spec), "-q"],
+                          cwd=ROOT, env=env, capture_output=True, text=True)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1 and "PENDJAX_TRACE_STORE='sometimes'" in done.stderr
+    assert "off" in done.stderr
     assert not (tmp_path / "tiny.h5.part").exists()
 
 

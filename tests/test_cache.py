@@ -35,8 +35,8 @@ def test_cache_directory_precedence(monkeypatch, tmp_path):
 
 @pytest.mark.slow
 def test_second_build_compiles_nothing(tmp_path):
-    # as a user builds: the δ_c job in its side process, which caches its programs too
-    env = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR", "PENDJAX_SIDE_PROCESS")}
+    # as a user builds, with a cache of its own
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
     env["PENDJAX_CACHE_DIR"] = str(tmp_path / "cache")
     entries, traces = [], []
     for run in range(2):

@@ -7,7 +7,7 @@ cut into chunks of `numerics.chunk` at fixed boundaries; the last chunk is padde
 last condition, so every chunk has one shape and each job's programs compile once for the whole
 build (both δ_c sides share one program: the side is traced), and a chunk computes the same bits
 whether it runs first, after a resume or on a Dask worker. The build routes each job's chunks
-to an executor (`pendjax.atlas.executors`: in this process, a side process, Dask), which only runs
+to an executor (`pendjax.atlas.executors`: in this process, or on Dask workers), which only runs
 them and hands back their arrays; this process alone writes them to `<out>.part`, chunk by chunk
 as they come, laid out up front from the sizes the options fix (`sizes`); the file is renamed to
 `<out>` when every chunk is written.
@@ -15,7 +15,6 @@ as they come, laid out up front from the sizes the options fix (`sizes`); the fi
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import json
@@ -30,7 +29,7 @@ from . import derivatives, paxes, rounds, store
 from .. import budget
 from .. import conventions as cv
 from .._outputs import same_file
-from .executors import Executor, InProcessExecutor, ProcessExecutor, Results, WorkerLost, merged
+from .executors import Executor, InProcessExecutor, Results, merged
 from .spec import AtlasSpec, Sweep, load_spec, spec_from_bundle
 from ..parampath import parameter_axis, set_parameters
 
@@ -118,9 +117,9 @@ def jobs(spec: AtlasSpec) -> tuple[str, ...]:
 
 def chunk_tasks(spec: AtlasSpec, pending=None, sweeps=None, only=None) -> list[Task]:
     """All chunks, or those holding a pending index (`pending(sweep, job)` → flat indices): the
-    first chunk of every job first (with the δ_c job in a side process their programs compile
-    side by side), then the others job by job, sweep by sweep. `sweeps`: the groups (default:
-    the spec's sweeps; a stage group's tasks carry its nodes); `only`: the jobs (default all).
+    first chunk of every job first (on Dask workers their programs compile side by side), then
+    the others job by job, sweep by sweep. `sweeps`: the groups (default: the spec's sweeps; a
+    stage group's tasks carry its nodes); `only`: the jobs (default all).
     A sweep with parameter axes has its chunks cut inside each parameter value (`job_chunks`)."""
     own = {id(s) for s in spec.sweeps}
     out = []
@@ -250,27 +249,6 @@ def run_task(bundle: str, task: Task) -> dict[str, np.ndarray]:
     return {k: np.asarray(v)[: task.size] for k, v in fn(spec, model, cond, paths).items()}
 
 
-def side_process_wanted() -> bool:
-    """Whether `pendjax atlas build` runs the δ_c job in a side process (`local_executors`):
-    yes unless `PENDJAX_SIDE_PROCESS` is off (`off`, `false`, `no`, `0`, `none`, empty; `on`,
-    `true`, `yes`, `1` keep it). Raises `AtlasError` for any other value, naming it."""
-    from .._env import flag
-
-    try:
-        return flag("PENDJAX_SIDE_PROCESS", default=True)
-    except ValueError as err:
-        raise store.AtlasError(str(err)) from None
-
-
-def local_executors(side_process: bool) -> dict[str, Executor]:
-    """Where a build on this machine runs each job (`build_atlas`'s `executor`): the region job
-    in this process; the δ_c job in a side process where `side_process` (`ProcessExecutor`: the
-    two jobs compile and compute side by side from the first chunk), else here too, in the
-    order of `chunk_tasks`."""
-    here = InProcessExecutor()
-    return {"region": here, "critical": ProcessExecutor() if side_process else here}
-
-
 def _streams(executor, bundle: str, tasks: list[Task]) -> list[Results]:
     """One result stream per executor of `executor` (an `Executor` for every job, or job →
     `Executor`; a job it does not name runs in this process), over its tasks in their order,
@@ -356,7 +334,7 @@ def build_atlas(spec, out, *, resume: bool = False, overwrite: bool = False, exe
     - `overwrite`: start afresh, discarding `<out>.part`; an existing `<out>` is replaced when
       the new file is complete (until then it stays as it was).
     - `executor`: where chunks run: an `Executor` (`pendjax.atlas.executors`) for every job, or
-      a mapping job ("region", "critical") → `Executor` (`local_executors`); a job it does not
+      a mapping job ("region", "critical") → `Executor`; a job it does not
       name, and every job by default, runs in this process (`InProcessExecutor`).
     - `progress`: say on stderr that the programs compile (once, before the first chunk), then
       show a tqdm bar (chunks written of those to compute, rate, ETA).
@@ -442,16 +420,10 @@ def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
     if progress and tasks:  # the first chunks compile: minutes without a word otherwise
         print(f"pendjax: {compile_note()}", file=sys.stderr, flush=True)
     try:
-        with contextlib.ExitStack() as stack:  # one side process for every round: one compile
-            for runner in _runners(executor):
-                stack.enter_context(runner.held())
-            _compute(spec, out, writer, bundle, tasks, executor, progress, tally)
-            if any(s.refine is not None for s in spec.sweeps):
-                _refine(spec, out, part, writer, bundle, base, executor, progress, tally)
+        _compute(spec, out, writer, bundle, tasks, executor, progress, tally)
+        if any(s.refine is not None for s in spec.sweeps):
+            _refine(spec, out, part, writer, bundle, base, executor, progress, tally)
         path = writer.finish(out)
-    except WorkerLost as err:
-        raise store.AtlasError(f"{err}; the chunks written so far are kept: continue with "
-                               "--resume (PENDJAX_SIDE_PROCESS=off builds in one process)") from None
     finally:
         writer.close()
     return BuildReport(path, tally["total"], time.perf_counter() - start, tally["points"],
@@ -459,20 +431,11 @@ def _run(spec, out, part, writer, tasks, executor, progress) -> BuildReport:
                        tally["delta_c"])
 
 
-def _runners(executor) -> list:
-    """The executors of `executor` (as `build_atlas` takes it) that can hold their workers
-    across streams (`held()`, `ProcessExecutor`), each once."""
-    runners = executor.values() if isinstance(executor, Mapping) else [executor]
-    return list({id(r): r for r in runners if hasattr(r, "held")}.values())
-
-
 def _refine(spec, out, part, writer, bundle, base, executor, progress, tally) -> None:
     """The rounds of the adaptive sweeps (`pendjax.atlas.rounds`): while one gets nodes, lay out
     its next round's blocks and compute their stable regions; then the δ_c of every block, in
-    one batch (in the side process of round 0, held by `_run`: its program compiled once), and
-    each adaptive sweep merged into one group
-    in sorted node order. Each step depends on the stored data alone, so a resume goes on from
-    where the file stands."""
+    one batch, and each adaptive sweep merged into one group in sorted node order. Each step
+    depends on the stored data alone, so a resume goes on from where the file stands."""
     while new := rounds.next_round(spec, part, base):
         store.add_stages(part, new)
         tasks = chunk_tasks(spec, writer.pending, rounds.groups(spec, part), only=("region",))

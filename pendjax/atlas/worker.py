@@ -1,4 +1,4 @@
-"""The bootstrap of a process that computes atlas chunks (a Dask worker, the δ_c side process).
+"""The bootstrap of a process that computes atlas chunks (a Dask worker).
 
 `call(fn, bundle, task)` is what such a process runs for each chunk: at its first chunk it
 switches the persistent compilation cache on (`pendjax.cache`, so processes share compiled
