@@ -41,6 +41,15 @@ def test_paper_spec_holds_the_four_fig6_sweeps_around_the_nominal_point():
     assert "full" in names and len(spec.sweep("full").varying) == 5
 
 
+def test_paper_specs_5d_sweep_refines_load_shift_to_405_conditions():
+    """The default 5-D sweep: 3^5 nodes as written, adaptive along ΔF with a budget of two
+    nodes (docs/atlas-format.md §1.1 measures its cold build against the plain one's)."""
+    full = load_spec(ROOT / "atlas" / "paper.toml").sweep("full")
+    assert full.size == 3**5 and full.refine.axes == ("load_shift",)
+    assert full.refine.tolerance == 0.25 and full.refine.budget("load_shift") == 2
+    assert full.most == 3**4 * 5
+
+
 def test_range_table_and_single_value_axes():
     spec = spec_with("[sweep.a]\nvx = {start = 10, stop = 30, num = 5}\ndelta = 0.01\n")
     s = spec.sweep("a")

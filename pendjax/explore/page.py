@@ -10,8 +10,9 @@ Hovering or clicking the map reads the label and signed margin of the nearest sh
 Everything the page shows is computed in Python (`pendjax.explore.nodes`) from the public reader
 (`pendjax.atlas.store.open_atlas`) and the numpy classifier (`pendjax.atlas.lookup.Lookup`); the
 JavaScript (`explorer.js`) only picks array entries by node and cell index, so the page cannot
-disagree with the library. The default atlas (322 nodes of 64²) is shown in full: 3.6 MB; larger
-ones are downsampled (`nodes.display_stride`; the page says so).
+disagree with the library. The default atlas (484 nodes of 64², 1.98·10⁶ points of
+`nodes.MAX_TOTAL_CELLS`' 2²¹) is shown in full; larger ones are downsampled
+(`nodes.display_stride`; the page says so).
 
 **Testing hooks.** The page defines `window.pendjaxExplorer` with `digest()` (the map shown for
 the selected sweep: `"<nβ>x<nr>:<FNV-1a 32-bit hex>"` over its display codes — 0 STABLE, 1
