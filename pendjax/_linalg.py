@@ -3,6 +3,7 @@ Newton iterations and implicit-function roots (elementwise, fast under `vmap`)."
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -103,16 +104,35 @@ def newton_linearised(linearise, x0, iters: int, max_step):
     return jax.lax.fori_loop(0, iters + 1, step, init)
 
 
-def implicit_root(fun, x_root, jacobian=None):
+def computed_value(fun, args, value):
+    """`value`, already computed as `fun(*args)` (e.g. by a solver on the stop-gradient model),
+    with `fun`'s derivative: a `jax.custom_jvp` whose primal is `value` and whose JVP rule
+    differentiates `fun(*args)` (`args` a pytree; its array leaves are the differentiated
+    inputs). A program that is not differentiated holds no copy of `fun`."""
+    dynamic, static = eqx.partition(args, eqx.is_array)
+    call = lambda d: fun(*eqx.combine(d, static))
+    passed = jax.custom_jvp(lambda d, v: v)
+
+    def jvp(primals, tangents):
+        d, v = primals
+        _, tangent = jax.jvp(call, (d,), (tangents[0],))
+        return v, jax.tree.map(lambda t, u: t.astype(u.dtype), tangent, v)
+
+    passed.defjvp(jvp)
+    return passed(dynamic, value)
+
+
+def implicit_root(fun, x_root, jacobian=None, value=None):
     """Return x_root with exact first-order gradients of a root of `fun` (implicit function theorem).
 
     One Newton step from the stop-gradient root: x = x₀ − J⁻¹ f(x₀; θ) with J held constant,
     so dx/dθ = −J⁻¹ ∂f/∂θ, and the value is unchanged up to the solver tolerance. J is ∂f/∂x at
-    x₀, or `jacobian` if given (a solver's last Jacobian, at an iterate within its tolerance of x₀).
+    x₀, or `jacobian` if given (a solver's last Jacobian, at an iterate within its tolerance of x₀);
+    f(x₀; θ) is `value` if given (`computed_value`: f's value at x₀ with f's derivative).
     """
     x0 = jax.lax.stop_gradient(x_root)
     if jacobian is None:
         value, jacobian = value_and_jacobian(fun, x0)  # one pass: fun is traced once
-    else:
+    elif value is None:
         value = fun(x0)
     return x0 - solve_small(jax.lax.stop_gradient(jacobian), value)

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _display
 from ._batch import batched
-from ._linalg import (implicit_root, newton_update, solve_small, tolerance, trace_det,
+from ._linalg import (computed_value, implicit_root, newton_update, solve_small, tolerance, trace_det,
                       value_and_jacobian)
 from ._validate import is_traced
 from .conventions import ContinuationEvent
@@ -260,6 +260,10 @@ def fold_delta(model, cond: Condition, fold) -> jax.Array:
     return implicit_root(_fold_system(model, cond), jax.lax.stop_gradient(fold))[2]
 
 
+_REFINE_ITERS = 13
+"""Newton steps on the fold system from the continuation's last bracket."""
+
+
 def critical_steering_one(model: AbstractModel, cond: Condition,
                           options: ContinuationOptions) -> CriticalSteering:
     """δ_c of one condition on `options.side` (the kernel of `critical_steering_info`)."""
@@ -270,24 +274,30 @@ def critical_steering_one(model: AbstractModel, cond: Condition,
     H = _fold_system(model, cond)
     Hsg = _fold_system(*jax.lax.stop_gradient((model, cond)))
 
-    def refine(_, carry):
-        # Newton on H = 0, carrying the Jacobian of the iterate it stepped from: the fold system's
-        # second derivatives are traced once, and that Jacobian (one converged step behind) also
-        # serves the trace check and the implicit-function gradient
-        w, _, _ = carry
+    def refine(i, carry):
+        # Newton on H = 0, carrying the residual and Jacobian of the iterate it stepped from: the
+        # fold system's second derivatives are traced once, and that Jacobian (one converged step
+        # behind) also serves the trace check and the implicit-function gradient; the last pass
+        # only evaluates H at the last iterate (the implicit-function value)
+        w, Hw_prev, J_prev, _ = carry
         Hw, J = value_and_jacobian(Hsg, w)
-        return w - solve_small(J, Hw), Hw, J
+        last = i == _REFINE_ITERS
+        return (jnp.where(last, w, w - solve_small(J, Hw)), jnp.where(last, Hw_prev, Hw),
+                jnp.where(last, J_prev, J), Hw)
 
-    start = (0.5 * (z_prev + z), jnp.zeros(3, dtype), jnp.zeros((3, 3), dtype))
-    w, Hw, J = jax.lax.fori_loop(0, 13, refine, start)
+    zero3 = jnp.zeros(3, dtype)
+    start = (0.5 * (z_prev + z), zero3, jnp.zeros((3, 3), dtype), zero3)
+    w, Hw, J, H_last = jax.lax.fori_loop(0, _REFINE_ITERS + 1, refine, start)
     # the fold must be a stable node meeting a saddle: its other eigenvalue (the trace) negative
     tr, _ = trace_det(J[:2, :2])
     converged = (jnp.max(jnp.abs(Hw[:2])) < tolerance(dtype)) & jnp.all(jnp.isfinite(w))
     is_sn = status == _SADDLE_NODE
     status = jnp.where(is_sn & ~converged, _FAILED, jnp.where(is_sn & (tr >= 0), _OTHER_EVENT, status))
     good = status == _SADDLE_NODE
-    w = implicit_root(H, jnp.where(good, w, jnp.ones_like(w)),
-                      jacobian=jnp.where(good, J, jnp.eye(3, dtype=dtype)))
+    w = jnp.where(good, w, jnp.ones_like(w))
+    H_last = computed_value(lambda m, c, y: _fold_system(m, c)(y), (model, cond, jax.lax.stop_gradient(w)),
+                            jnp.where(good, H_last, 0.0))
+    w = implicit_root(H, w, jacobian=jnp.where(good, J, jnp.eye(3, dtype=dtype)), value=H_last)
     nan = jnp.array(jnp.nan, dtype)
     return CriticalSteering(delta_c=jnp.where(good, w[2], nan), point=jnp.where(good, w[:2], nan),
                             event=status.astype(jnp.int8), delta_end=z[2])
@@ -308,8 +318,13 @@ def primary_one(model: AbstractModel, cond: Condition,
     tr, det = trace_det(J)
     stable = (tr < 0) & (det > 0) & (jnp.max(jnp.abs(fx)) < tolerance(dtype))
     exists = ((status == _REACHED) | at_zero & (status != _OTHER_EVENT)) & stable
-    x = implicit_root(lambda y: model.rhs(y, cond), jnp.where(exists, x, jnp.zeros_like(x)),
-                      jacobian=jnp.where(exists, J, jnp.eye(2, dtype=dtype)))
+    # f(x) on the model with gradients: the polish's last value (at x, on the same model values),
+    # differentiated only where a gradient is asked for
+    x = jnp.where(exists, x, jnp.zeros_like(x))
+    fx = computed_value(lambda m, c, y: m.rhs(y, c), (model, cond, jax.lax.stop_gradient(x)),
+                        jnp.where(exists, fx, 0.0))
+    x = implicit_root(lambda y: model.rhs(y, cond), x,
+                      jacobian=jnp.where(exists, J, jnp.eye(2, dtype=dtype)), value=fx)
     return PrimaryEquilibrium(point=jnp.where(exists, x, jnp.array(jnp.nan, dtype)), exists=exists)
 
 

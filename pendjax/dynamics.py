@@ -18,7 +18,7 @@ from .conventions import load_shift_allowed, load_shift_limits
 from ._validate import check, concrete
 from .fastmath import EXACT, MathOps
 from .params import G, Condition, Vehicle
-from .tires.base import AbstractTire, axle_forces
+from .tires.base import AbstractTire, axle_forces, axle_pair_forces
 
 
 def axle_loads(vehicle: Vehicle, load_shift):
@@ -91,8 +91,8 @@ class RearSlipModel(AbstractModel):
         alpha_f = cond.delta - math.atan(tan_br + v.l * r / cond.vx)
         alpha_r = -beta_r
         Fzf, Fzr = axle_loads(v, cond.load_shift)
-        Fxf, Fyf = axle_forces(self.front, alpha_f, cond.slip_f, Fzf, cond.vx, math)
-        Fxr, Fyr = axle_forces(self.rear, alpha_r, cond.slip_r, Fzr, cond.vx, math)
+        (Fxf, Fyf), (Fxr, Fyr) = axle_pair_forces(self.front, self.rear, (alpha_f, alpha_r),
+                                                  (cond.slip_f, cond.slip_r), (Fzf, Fzr), cond.vx, math)
         return alpha_f, alpha_r, Fxf, Fyf, Fxr, Fyr
 
     def rhs(self, x, cond: Condition, math: MathOps = EXACT):

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _display
 from ._batch import batched
-from ._linalg import eig2, kind_of, solve_small, tolerance, value_and_jacobian
+from ._linalg import computed_value, eig2, kind_of, solve_small, tolerance, value_and_jacobian
 from ._types import Eigenvalues, Kinds, Mask, Points
 from ._validate import is_traced
 from .conventions import EquilibriumKind
@@ -92,15 +92,17 @@ class Equilibrium(NamedTuple):
 
 def _scan_and_bisect(g, bs, max_points: int, iters: int):
     """Roots of the scalar g over the samples `bs` (scan,): up to `max_points` brackets [bs[i],
-    bs[i+1]] where g changes sign, each bisected `iters` times. Returns (β (K,), has (K,) bool: the
-    slot holds a bracket), K = min(max_points, scan − 1).
+    bs[i+1]] where g changes sign, each bisected `iters` times. `g(v)` returns (g's values (K,),
+    aux: a pytree of (K, ...) arrays). Returns (β (K,), has (K,) bool: the slot holds a bracket,
+    aux at β), K = min(max_points, scan − 1).
 
     One loop body evaluates g on K values per pass, so g is traced once: the first ⌈scan/K⌉
-    passes sample g at `bs`, the later ones at the brackets' midpoints. Values within the band
-    64 ε max|g(bs)| of 0 count as 0 (a three-valued sign): a root on a sample is bracketed on both
-    sides (the caller deduplicates), and the edge of an interval where g vanishes to rounding
-    (e.g. two fully sliding Fiala axles: a continuum of equilibria) is found where g leaves the
-    band, symmetrically, not where its rounding noise changes sign."""
+    passes sample g at `bs`, the later ones at the brackets' midpoints, the last one at β (its
+    aux only). Values within the band 64 ε max|g(bs)| of 0 count as 0 (a three-valued sign): a
+    root on a sample is bracketed on both sides (the caller deduplicates), and the edge of an
+    interval where g vanishes to rounding (e.g. two fully sliding Fiala axles: a continuum of
+    equilibria) is found where g leaves the band, symmetrically, not where its rounding noise
+    changes sign."""
     scan = bs.shape[0]
     width = min(max_points, scan - 1)  # slots: a scan of fewer samples has fewer brackets
     passes = -(-scan // width)
@@ -117,23 +119,25 @@ def _scan_and_bisect(g, bs, max_points: int, iters: int):
         return bs[idx], bs[idx + 1], gs[idx], band, change[idx]
 
     def step(i, carry):
-        gs, a, b, ga, band, has = carry
+        gs, a, b, ga, band, has, _ = carry
         sampling = i < passes
         at = jnp.minimum(i, passes - 1) * width
         v = jnp.where(sampling, jax.lax.dynamic_slice(padded, (at,), (width,)), 0.5 * (a + b))
-        gv = g(v)
+        gv, aux = g(v)
         gs = jnp.where(sampling, jax.lax.dynamic_update_slice(gs, gv, (at,)), gs)
         left = sign(gv, band) == sign(ga, band)
         bisected = jnp.where(left, v, a), jnp.where(left, b, v), jnp.where(left, gv, ga), band, has
         # the loop counter is never batched, so this stays a conditional under vmap
         kept = jax.lax.cond(i == passes - 1, lambda: brackets(gs[:scan]), lambda: (a, b, ga, band, has))
-        return (gs,) + jax.tree.map(lambda u, w: jnp.where(sampling, u, w), kept, bisected)
+        hold = sampling | (i == passes + iters)  # the last pass keeps the brackets
+        return (gs,) + jax.tree.map(lambda u, w: jnp.where(hold, u, w), kept, bisected) + (aux,)
 
     zeros = jnp.zeros(width, bs.dtype)
+    aux0 = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), jax.eval_shape(g, zeros)[1])
     init = (jnp.zeros(passes * width, bs.dtype), zeros, zeros, zeros, jnp.zeros((), bs.dtype),
-            jnp.zeros(width, bool))
-    _, a, b, _, _, has = jax.lax.fori_loop(0, passes + iters, step, init)
-    return 0.5 * (a + b), has
+            jnp.zeros(width, bool), aux0)
+    _, a, b, _, _, has, aux = jax.lax.fori_loop(0, passes + iters + 1, step, init)
+    return 0.5 * (a + b), has, aux
 
 
 def equilibria_one(model: AbstractModel, cond: Condition,
@@ -153,10 +157,14 @@ def equilibria_and_jacobians(model: AbstractModel, cond: Condition,
     # brackets: sign changes of ṙ along the equilibrium curve, sampled over the β_r window; g's
     # values feed comparisons only, so it is evaluated without gradients
     sg_model, sg_cond = jax.lax.stop_gradient((model, cond))
-    g = lambda b: sg_model.rhs(sg_model.equilibrium_curve(b, sg_cond), sg_cond)[..., 1]
+    def g(b):  # (ṙ along the curve, the curve)
+        on_curve = sg_model.equilibrium_curve(b, sg_cond)
+        return sg_model.rhs(on_curve, sg_cond)[..., 1], on_curve
+
     bs = jnp.linspace(b0, b1, scan, dtype=dtype)
-    beta, has = _scan_and_bisect(g, bs, max_points, options.iters)
-    curve = model.equilibrium_curve(beta, cond)
+    beta, has, curve = _scan_and_bisect(g, bs, max_points, options.iters)
+    # the curve at the roots with its gradient (used where the Newton polish is not kept)
+    curve = computed_value(lambda m, c, b: m.equilibrium_curve(b, c), (model, cond, beta), curve)
     step = bs[1] - bs[0]
 
     def polish(i, carry):

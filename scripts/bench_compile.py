@@ -244,7 +244,7 @@ def measure_tire(recorder: Recorder, spec, tire: str) -> None:
         for job, run in (("region", build._region_arrays), ("critical", build._critical_arrays)):
             task = next((t for t in tasks if t.job == job), None)
             if task is not None:
-                run(spec, model, build._conditions(spec, task))
+                run(spec, model, build._conditions(spec, task)[0])
     finally:
         recorder.tire = None
 

@@ -10,8 +10,8 @@ import pytest
 
 import pendjax as pj
 from pendjax.conventions import EquilibriumKind
-from pendjax._linalg import newton_linearised, value_and_jacobian
-from pendjax.critical import critical_steering_one
+from pendjax._linalg import computed_value, newton_linearised, value_and_jacobian
+from pendjax.critical import critical_steering_one, primary_one
 from pendjax.equilibrium import _scan_and_bisect, equilibria_and_jacobians, equilibria_one
 from pendjax.options import ContinuationOptions, RegionOptions
 from pendjax.region.certificates import certificates_one
@@ -64,29 +64,58 @@ COND = pj.Condition(delta=jnp.float64(0.02), vx=jnp.float64(25.0))
 
 @pytest.mark.parametrize("separatrices", [False, True])
 def test_the_prepare_program_holds_each_stage_s_tire_once(separatrices):
-    """Copies of a tire in `prepare_one`, site by site (each site a forces call of the front and
-    rear axle, 2 copies, or of the rear alone in the equilibrium curve, 1):
-    equilibria: ṙ along the curve in the scan-and-bisection body (3), the curve at the roots (1),
-    the polish-and-linearise body (2); certificates: the field on the ellipses (2), the Jacobians
-    passed on from the equilibria; primary: the continuation's one body (start Newton, corrector,
-    polish at δ: 2), the implicit-function value (2); separatrices: the RK4 field in the stage
-    loop of the scan body (`rk4_step_looped`: 2), the saddles' Jacobians passed on. Before the
-    stages shared their linearisations, the same program held 34 copies (44 with separatrices);
-    before the scan joined the bisection's body and the continuation's three Newton loops one
-    body, 19 (27); before the RK4 stages were one loop body, 12 (20)."""
+    """Copies of a tire in `prepare_one`, site by site (each site one forces call: the front and
+    rear axle stacked, `axle_pair_forces`, or the rear alone in the equilibrium curve):
+    equilibria: the curve and ṙ along it in the scan-and-bisection body (2; its last pass gives
+    the curve at the roots), the polish-and-linearise body (1); certificates: the field on the
+    ellipses (1), the Jacobians passed on from the equilibria; primary: the continuation's one
+    body (start Newton, corrector, polish at δ: 1), its implicit-function value the polish's
+    last (`computed_value`); separatrices: the RK4 field in the stage loop of the scan body
+    (`rk4_step_looped`: 1), the saddles' Jacobians passed on. Before the stages shared their
+    linearisations, the same program held 34 copies (44 with separatrices); before the scan
+    joined the bisection's body and the continuation's three Newton loops one body, 19 (27);
+    before the RK4 stages were one loop body, 12 (20); before the axles were stacked and the
+    curve and the primary's value were reused, 12 (14)."""
     model = marked_model()
     options = RegionOptions().preparation(separatrices=separatrices)
     jaxpr = jax.make_jaxpr(lambda c: prepare_one(model, c, options))(COND)
-    assert copies(jaxpr) == 12 + (2 if separatrices else 0)
+    assert copies(jaxpr) == 5 + (1 if separatrices else 0)
 
 
 def test_the_critical_steering_program_linearises_the_continuation_once():
-    """δ_c's program: the continuation's one body (2), the fold refinement's body (2: the fold
-    system's second derivatives), the implicit-function value of the fold system (2). With the
-    start Newton in a loop of its own it held 8."""
+    """δ_c's program: the continuation's one body (1), the fold refinement's body (1: the fold
+    system's second derivatives, its last pass the implicit-function value). With the start
+    Newton in a loop of its own it held 8; before the axles were stacked and the fold system's
+    value reused, 6."""
     model = marked_model()
     jaxpr = jax.make_jaxpr(lambda c: critical_steering_one(model, c, ContinuationOptions()))(COND)
-    assert copies(jaxpr) == 6
+    assert copies(jaxpr) == 2
+
+
+def test_a_differentiated_program_holds_its_copies_again():
+    """`computed_value` leaves its function out of a program that is not differentiated, and puts
+    it back under differentiation: the gradient of the primary point needs the field again."""
+    model = marked_model()
+    point = lambda d: primary_one(model, pj.Condition(delta=d, vx=25.0), ContinuationOptions()).point
+    assert copies(jax.make_jaxpr(point)(0.02)) == 1
+    assert copies(jax.make_jaxpr(jax.jacfwd(point))(0.02)) > 1
+
+
+def test_computed_value_has_the_value_passed_and_the_function_s_derivatives():
+    """f(θ, x) = θ₀ sin(θ₁ x): value as passed (even a wrong one, to show it is not recomputed),
+    first and second derivatives in θ those of f, forward and reverse; x's tangent counts too."""
+    f = lambda th, x: th[0] * jnp.sin(th[1] * x)
+    th, x = jnp.array([1.3, 0.7]), jnp.float64(0.4)
+    passed = lambda th, x, v: computed_value(f, (th, x), v)
+    assert float(passed(th, x, jnp.float64(5.0))) == 5.0
+    exact = lambda th, x: passed(th, x, f(th, x))
+    for d in (jax.grad, jax.jacfwd):
+        np.testing.assert_allclose(d(exact)(th, x), d(f)(th, x), rtol=1e-15)
+        np.testing.assert_allclose(d(exact, argnums=1)(th, x), d(f, argnums=1)(th, x), rtol=1e-15)
+    np.testing.assert_allclose(jax.hessian(exact)(th, x), jax.hessian(f)(th, x), rtol=1e-14)
+    analytic = [np.sin(0.7 * 0.4), 1.3 * 0.4 * np.cos(0.7 * 0.4)]
+    np.testing.assert_allclose(jax.grad(exact)(th, x), analytic, rtol=1e-15)
+    assert "sin" not in str(jax.make_jaxpr(passed)(th, x, jnp.float64(5.0)))
 
 
 def _scan_and_bisect_reference(g, bs, max_points, iters):
@@ -119,10 +148,12 @@ def test_scan_and_bisect_finds_what_a_plain_scan_and_bisection_find(scan, max_po
         flat = jnp.where((b > 0.5) & (b < 0.62), 0.0, 1.0)
         return (b - 0.113) * (b + 0.3) * (b - 0.37) * flat
 
-    beta, has = jax.jit(lambda x: _scan_and_bisect(g, x, max_points, 40))(bs)
+    with_aux = lambda v: (g(v), {"sin": jnp.sin(v)})  # an aux: returned at the roots
+    beta, has, aux = jax.jit(lambda x: _scan_and_bisect(with_aux, x, max_points, 40))(bs)
     ref = _scan_and_bisect_reference(lambda b: float(g(jnp.float64(b))), np.asarray(bs), max_points, 40)
     assert int(np.sum(has)) == len(ref) and np.all(np.asarray(has)[:len(ref)])
     np.testing.assert_array_equal(np.asarray(beta)[:len(ref)], ref)
+    np.testing.assert_array_equal(aux["sin"], np.sin(np.asarray(beta)))
     if scan == 37:  # every root and both edges of the continuum, to the bisection's resolution
         found = np.asarray(beta)[np.asarray(has)]
         for root in (-0.3, 0.113, 0.37, 0.5, 0.62):

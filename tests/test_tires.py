@@ -10,6 +10,7 @@ import pytest
 from scipy.integrate import quad
 
 import pendjax as pj
+from pendjax._batch import cast_floats
 from pendjax.fastmath import EXACT
 from pendjax.tires import AbstractTire, Fiala, HybridLuGre, Linear, MagicFormula
 
@@ -477,3 +478,58 @@ def test_gradients_are_finite_at_zero_and_full_slip(name, alpha, slip):
 def test_bad_tire_parameters_name_the_parameter_and_value(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+# -- both axles in one evaluation -----------------------------------------------------------------
+
+
+def _pairs():
+    """(front, rear) pairs of one form (cast to arrays as a batch program casts them) and not."""
+    cast = lambda t: cast_floats(t, jnp.float64)
+    paper = pj.presets.ford_explorer_paper()
+    tir = MagicFormula.from_tir(TIR / "externdata_sample.tir")
+    mf = MagicFormula(B=10.0, C=1.9, E=0.97, mu=1.0)
+    return {"hybrid": (cast(paper.front), cast(paper.rear)),
+            "magic": (cast(mf), cast(MagicFormula(B=8.0, C=1.7, E=0.9, mu=0.9))),
+            "tir": (cast(tir), cast(tir.mirrored())),
+            "mixed": (cast(mf), cast(paper.rear))}
+
+
+@pytest.mark.parametrize("name", ["hybrid", "magic", "tir", "mixed"])
+def test_the_axle_pair_gives_each_axle_s_forces_and_derivatives(name):
+    """`axle_pair_forces` against two `axle_forces` calls: the forces (to round-off: XLA may
+    vectorise the stacked pair otherwise) and their derivatives along α, the slip and the tire's
+    parameters (forward and reverse)."""
+    from pendjax.tires.base import axle_pair_forces, same_form
+
+    front, rear = _pairs()[name]
+    assert same_form(front, rear) == (name != "mixed")
+    alpha = (jnp.float64(0.03), jnp.float64(-0.07))
+    slip, Fz = (jnp.float64(0.02), jnp.float64(-0.05)), (jnp.float64(9000.0), jnp.float64(7000.0))
+
+    def pair(tires, a, s):
+        (fxf, fyf), (fxr, fyr) = axle_pair_forces(tires[0], tires[1], a, s, Fz, VX)
+        return jnp.stack([fxf, fyf, fxr, fyr])
+
+    def apart(tires, a, s):
+        f = [pj.tires.axle_forces(t, a[i], s[i], Fz[i], VX) for i, t in enumerate(tires)]
+        return jnp.stack([f[0][0], f[0][1], f[1][0], f[1][1]])
+
+    args = ((front, rear), alpha, slip)
+    np.testing.assert_allclose(jax.jit(pair)(*args), apart(*args), rtol=1e-14)
+    for d in (jax.jacfwd, jax.jacrev):
+        got, want = d(pair, argnums=(0, 1, 2))(*args), d(apart, argnums=(0, 1, 2))(*args)
+        for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want)):
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-9 * np.max(np.abs(w), initial=1.0))
+
+
+def test_tires_of_other_fields_or_dtypes_are_not_stacked():
+    """Python-number fields that differ (an eager model), another dtype, another type."""
+    from pendjax.tires.base import same_form
+
+    mf = MagicFormula(B=10.0, C=1.9, E=0.97, mu=1.0)
+    assert same_form(mf, mf)
+    assert not same_form(mf, MagicFormula(B=8.0, C=1.9, E=0.97, mu=1.0))
+    f64 = cast_floats(mf, jnp.float64)
+    assert not same_form(f64, cast_floats(mf, jnp.float32))
+    assert not same_form(f64, cast_floats(Linear(C_alpha=80000.0, C_s=90000.0), jnp.float64))

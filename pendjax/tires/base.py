@@ -28,6 +28,7 @@ from types import MappingProxyType
 from typing import ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from ..fastmath import EXACT, MathOps
@@ -68,6 +69,48 @@ def axle_forces(tire, alpha, slip, Fz_axle, vx, math: MathOps = EXACT):
     """
     Fx, Fy = tire.forces(alpha, slip, 0.5 * Fz_axle, vx, math)
     return 2.0 * Fx, 2.0 * Fy
+
+
+def axle_pair_forces(front, rear, alpha, slip, Fz_axle, vx, math: MathOps = EXACT):
+    """`axle_forces` of a front and a rear axle: `alpha`, `slip`, `Fz_axle` pairs (front, rear),
+    `vx` shared; returns ((F_xf, F_yf), (F_xr, F_yr)), N.
+
+    Where both tires have one form (`same_form`), the tire is evaluated once, vmapped over the
+    stacked pair, so a traced program holds one copy of its code (and of its derivatives)
+    instead of two; the values are those of two separate calls (the same elementwise operations).
+    """
+    if not same_form(front, rear):
+        return (axle_forces(front, alpha[0], slip[0], Fz_axle[0], vx, math),
+                axle_forces(rear, alpha[1], slip[1], Fz_axle[1], vx, math))
+    (dyn_f, static), (dyn_r, _) = eqx.partition(front, eqx.is_array), eqx.partition(rear, eqx.is_array)
+    shape = jnp.broadcast_shapes(*(jnp.shape(v) for v in (*alpha, *slip, *Fz_axle)))
+    pair = lambda p: jnp.stack([jnp.broadcast_to(v, shape) for v in jnp.broadcast_arrays(*p)])
+    tires = jax.tree.map(lambda a, b: jnp.stack([a, b]), dyn_f, dyn_r)
+    Fx, Fy = jax.vmap(lambda d, a, s, fz: axle_forces(eqx.combine(d, static), a, s, fz, vx, math))(
+        tires, pair(alpha), pair(slip), pair(Fz_axle))
+    return (Fx[0], Fy[0]), (Fx[1], Fy[1])
+
+
+def same_form(a, b) -> bool:
+    """Whether two tires differ only in the values of their array fields (same type and tree,
+    equal other fields, each array the same shape and dtype, weak or not): they then stack."""
+    (dyn_a, static_a), (dyn_b, static_b) = eqx.partition(a, eqx.is_array), eqx.partition(b, eqx.is_array)
+    leaves_a, tree_a = jax.tree.flatten(dyn_a)
+    leaves_b, tree_b = jax.tree.flatten(dyn_b)
+    if tree_a != tree_b or jax.tree.structure(static_a) != jax.tree.structure(static_b):
+        return False
+    if any(x is not y and not _equal(x, y) for x, y in zip(jax.tree.leaves(static_a), jax.tree.leaves(static_b))):
+        return False
+    return all(jnp.shape(x) == jnp.shape(y) and jnp.result_type(x) == jnp.result_type(y)
+               and jax.typeof(x).weak_type == jax.typeof(y).weak_type
+               for x, y in zip(leaves_a, leaves_b))
+
+
+def _equal(x, y) -> bool:
+    try:
+        return bool(type(x) is type(y) and x == y)
+    except Exception:  # noqa: BLE001  (a field whose == is no bool: not comparable, not stacked)
+        return False
 
 
 def safe_norm(sq, math: MathOps = EXACT):
