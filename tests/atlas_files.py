@@ -172,6 +172,17 @@ vx = [20.0, 30.0]
 and a condition axis (for `write_fake_sensitivity`: the worst-case and robust tests)."""
 
 
+TWO_SWEEPS = _TINY[: _TINY.index("[sweep.")].replace("num = 32", "num = 12") + """
+[sweep.delta]
+delta = [-0.02, 0.0, 0.02]
+
+[sweep.vx]
+vx = [20.0, 25.0, 30.0]
+"""
+"""atlas/tiny.toml's car on a 12 x 12 grid with a δ sweep and a v_x sweep (the worst-case tests'
+sweep choice)."""
+
+
 def fake_sensitivity(task, spec, rng, parameters: int):
     """Random sensitivity datasets (d_, e_) of one chunk of `spec` with `parameters` parameters:
     the region job's area, r_lo, r_hi or the δ_c job's two δ_c, NaN in β_r column 0."""

@@ -9,7 +9,7 @@ from pendjax.atlas import interp, rule
 from pendjax.atlas.lookup import Label, Lookup, OutOfRange
 from pendjax.atlas.query import Atlas
 
-from atlas_files import TWO_PARAMETERS, write_fake_sensitivity
+from atlas_files import TWO_PARAMETERS, TWO_SWEEPS, write_fake_sensitivity
 
 DENSE = 20001
 
@@ -131,3 +131,20 @@ def test_clip_clamps_the_interval_onto_the_axis(atlas):
     axis = atlas.worst_case(0.1, 0.2, vx=25.0, params={"vehicle.lf": 1.1}, group="two",
                             over={"tires.rear.mu": (0.5, 1.0)})
     np.testing.assert_equal((wide.label, wide.margin, wide.at), (axis.label, axis.margin, axis.at))
+
+
+def test_without_a_group_the_worst_case_is_taken_in_a_sweep_that_varies_its_axis(tmp_path):
+    """An atlas whose fewest-axes sweep does not vary `over`'s axis (δ alone, then v_x alone): the
+    worst case over v_x is the v_x sweep's, not a refusal from the δ sweep; an axis no sweep
+    varies is refused, naming it."""
+    path = tmp_path / "two_sweeps.h5"
+    write_fake_sensitivity(path, TWO_SWEEPS)
+    lookup = Lookup.open(path)
+    b, r = np.array([0.05, -0.2, 0.3]), np.array([0.2, 0.5, -1.0])
+    chosen = lookup.worst_case(b, r, over={"vx": (21.0, 29.0)})
+    given = lookup.worst_case(b, r, over={"vx": (21.0, 29.0)}, group="vx")
+    np.testing.assert_array_equal(chosen.label, given.label)
+    np.testing.assert_array_equal(chosen.margin, given.margin)
+    np.testing.assert_array_equal(chosen.at["vx"], given.at["vx"])
+    with pytest.raises(ValueError, match="no sweep of this atlas varies 'tires.rear.mu'"):
+        lookup.worst_case(b, r, over={"tires.rear.mu": (0.5, 1.0)})

@@ -176,7 +176,8 @@ class RobustAnswers:
         **Arguments:** those of `classify`, and `over`: {axis: (lo, hi)}, one axis that the sweep
         varies (a parameter path such as `"tires.rear.mu"`, or a condition axis), SI units, not
         also given in `params` or as a condition. The interval must lie on the axis (within its
-        tolerance), else `OutOfRange`; `out_of_range="clip"` clamps it onto the axis.
+        tolerance), else `OutOfRange`; `out_of_range="clip"` clamps it onto the axis. Without
+        `group` the sweep is chosen as `classify` chooses, among the sweeps that vary the axis.
 
         **Returns:** `WorstCase(label, margin, at)`: the answer of `classify` at the value `at`
         ({axis: value(s)}) of the interval where it is worst (UNDECIDED and INVALID first, then
@@ -196,8 +197,11 @@ class RobustAnswers:
         metas = self._meta_dict()
         name, nominal = group or self.group, ()
         middle = {**cond, path: 0.5 * sum(worst.bounds(path, interval))}
-        if name is None:
-            name, middle, nominal = choice.choose(rule.NUMPY, metas, np.asarray(beta_r),
+        if name is None:  # among the sweeps that vary the axis
+            varying = {n: m for n, m in metas.items() if path in m.varying}
+            if not varying:
+                raise ValueError(f"over: no sweep of this atlas varies {path!r}")
+            name, middle, nominal = choice.choose(rule.NUMPY, varying, np.asarray(beta_r),
                                                   np.asarray(r), middle, None, out_of_range)
         choice.check_group(metas, name)
         meta = metas[name]
