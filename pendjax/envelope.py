@@ -273,22 +273,33 @@ def _search(obstacles, centre, k: int):
     fitted into the window (`_into_window`)."""
     phases = np.arange(_OFFSETS) * (2 * np.pi / k / _OFFSETS)
     angles = 2 * np.pi * np.arange(k) / k + phases[:, None]
+    keep = centre  # a stable grid point: every polygon tried must hold it
     b = _grow(obstacles, np.repeat(centre[None], _OFFSETS, axis=0), angles)
     areas = _areas(angles, b)
     best = int(np.argmax(areas))
     angles, b, area = angles[best], b[best], areas[best]
     mean = polygon(np.stack([np.cos(angles), np.sin(angles)], axis=-1), b).mean(axis=0)
     b2 = _grow(obstacles, mean[None], angles[None])[0]
-    if _areas(angles[None], b2[None])[0] > area:
+    if _areas(angles[None], b2[None])[0] > area and _holds(angles[None], b2[None], keep)[0]:
         centre, b, area = mean, b2, _areas(angles[None], b2[None])[0]
-    angles, b = _turned(obstacles, centre, angles, b, area)
-    return angles, _into_window(angles, b, centre), centre
+    angles, b = _turned(obstacles, centre, angles, b, area, keep)
+    fitted = _into_window(angles, b, centre)
+    if not _holds(angles[None], fitted[None], keep)[0]:  # shrunk past the stable point: about it
+        fitted = _into_window(angles, b, keep)
+    return angles, fitted, centre
 
 
-def _turned(obstacles, centre, angles, b, area):
+def _holds(angles, b, point) -> np.ndarray:
+    """Bool (T,): whether each of T polygons (normals at `angles` (T, K), offsets `b`) holds
+    `point` (2,), window units."""
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    return np.all(normals @ point <= b, axis=-1)
+
+
+def _turned(obstacles, centre, angles, b, area, keep):
     """(angles, b) after turning normals by ±π/2K, then ±π/4K, ±π/8K: at each turn every normal
-    either way (all regrown at once), the best taken while it enlarges the polygon (a gap of π or
-    more between normals, an unbounded polygon, is not tried)."""
+    either way (all regrown at once), the best taken while it enlarges the polygon and holds the
+    point `keep` (a gap of π or more between normals, an unbounded polygon, is not tried)."""
     k = len(angles)
     for turn in np.pi / k / np.array([2, 4, 8]):
         for _ in range(k):
@@ -302,7 +313,7 @@ def _turned(obstacles, centre, angles, b, area):
                         trials.append(trial)
             trials = np.asarray(trials)
             bt = _grow(obstacles, np.repeat(centre[None], len(trials), axis=0), trials)
-            at = _areas(trials, bt)
+            at = np.where(_holds(trials, bt, keep), _areas(trials, bt), -np.inf)
             best = int(np.argmax(at))
             if at[best] <= area * (1 + 1e-9):
                 break

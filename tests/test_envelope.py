@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
@@ -59,6 +59,9 @@ def check_polygon(env: Envelope, labels, axes, k, intervals=None):
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# found by CI: the regrowth about the vertices' mean, then the fit into the window, lost the
+# only stable grid points (two, diagonal, around two holes) and kept a sliver between the rows
+@example(n_b=18, n_r=12, k=9, cx=0.0, cy=0.0, a=0.125, e=0.5, angle=0.0, holes=2, seed=1)
 @given(n_b=st.integers(12, 40), n_r=st.integers(12, 40), k=st.integers(3, 10),
        cx=st.floats(-0.2, 0.2), cy=st.floats(-0.6, 0.6), a=st.floats(0.12, 0.45),
        e=st.floats(0.15, 1.0), angle=st.floats(0, math.pi), holes=st.integers(0, 6),
