@@ -32,6 +32,7 @@ from . import envelope_c, scalar
 from .layout import Data, SweepMeta
 from .lookup import read_sweeps
 from .store import open_atlas
+from .store.schema import is_parameter
 
 MODES = ("error", "clip", "nan")
 """Lookup's `out_of_range` modes, numbered 0, 1, 2 in the C enumeration `<P>_out_of_range`."""
@@ -452,7 +453,7 @@ def export(path, directory, sweeps=None, prefix: str = "pjx",
             raise ExportError(f"no sweep {unknown[0]!r} in {path}; it has {', '.join(order)}")
         chosen = [s for s in order if sweeps is None or s in sweeps]
         for s in chosen:
-            paths = [d for d in (*atlas[s].dims, *atlas[s].ties) if "." in d]
+            paths = [d for d in (*atlas[s].dims, *atlas[s].ties) if is_parameter(d)]
             if paths:
                 raise ExportError(f"sweep {s!r} has the parameter axis {paths[0]!r}: the C export "
                                   "answers the five condition axes only; export the other sweeps "

@@ -24,13 +24,14 @@ from ..conventions import Label
 from . import choice, interp, layout, rule, worst
 from .answers import Classification, WorstCase, answered
 from .layout import FIELDS, Data, SweepMeta
+from .store.schema import is_parameter
 
 _STABLE = int(Label.STABLE)
 
 
 def parameter_axes(meta: SweepMeta) -> tuple[str, ...]:
     """The parameter axes (dotted paths) that sweep `meta` varies."""
-    return tuple(d for d in meta.varying if "." in d)
+    return tuple(d for d in meta.varying if is_parameter(d))
 
 
 def robust_sweep(meta: SweepMeta, data: Data) -> tuple[SweepMeta, Data]:
@@ -64,8 +65,8 @@ def robust_sweep(meta: SweepMeta, data: Data) -> tuple[SweepMeta, Data]:
     stacked = np.stack([c.reshape(-1) for c in columns])
     collapsed = dataclasses.replace(
         meta, varying=tuple(meta.varying[i] for i in keep), axes=tuple(axes), strides=strides,
-        fixed=tuple((d, v) for d, v in meta.fixed if "." not in d),
-        ties=tuple((f, d) for f, d in meta.ties if "." not in f),
+        fixed=tuple((d, v) for d, v in meta.fixed if not is_parameter(d)),
+        ties=tuple((f, d) for f, d in meta.ties if not is_parameter(f)),
         steps=tuple(meta.steps[i] for i in keep),
         zero=tuple(k for k, c in enumerate(stacked) if not np.any(c) and not np.any(np.signbit(c))))
     return collapsed, Data(axes=tuple(data.axes[i] for i in keep), beta_r=data.beta_r,
@@ -82,17 +83,17 @@ def grid_counts(meta: SweepMeta, data: Data) -> tuple[int, int]:
     collapsed, reduced = robust_sweep(meta, data)
     return (_stable_points(collapsed, reduced, r).sum(),
             _stable_points(meta, data, r).reshape(*(len(a) for a in meta.axes), -1).sum(
-                tuple(i for i, d in enumerate(meta.varying) if "." not in d) + (-1,)).min())
+                tuple(i for i, d in enumerate(meta.varying) if not is_parameter(d)) + (-1,)).min())
 
 
 def sweep_json(sweep) -> dict | None:
     """{"over": {axis: [lo, hi]}, "robust_points", "least_points"} of a stored sweep
     (`SweepData`) that varies a parameter axis (`grid_counts`), else None."""
-    if not any(n > 1 and "." in d for d, n in zip(sweep.dims, sweep.shape)):
+    if not any(n > 1 and is_parameter(d) for d, n in zip(sweep.dims, sweep.shape)):
         return None  # no varying parameter axis: nothing to read
     meta, data = layout.load(sweep)
     robust_n, least = grid_counts(meta, data)
-    over = {d: [a[0], a[-1]] for d, a in zip(meta.varying, meta.axes) if "." in d}
+    over = {d: [a[0], a[-1]] for d, a in zip(meta.varying, meta.axes) if is_parameter(d)}
     return {"over": over, "robust_points": int(robust_n), "least_points": int(least)}
 
 
