@@ -134,8 +134,8 @@ def candidates(meta: SweepMeta, data: Data, beta_r, r, xs: list, j: int, lo: flo
     (`beta_r`, `r`, `xs`: (queries, 1) arrays)."""
     b = breakpoints(meta, data, j, lo, hi, beta_r, xs)
     p0, p1 = b[:, :-1], b[:, 1:]
-    f0, _ = _fields(meta, data, beta_r, xs, j, p0)
-    f1, _ = _fields(meta, data, beta_r, xs, j, p1)
+    at_b, _ = _fields(meta, data, beta_r, xs, j, b)  # the pieces' ends, each interpolated once
+    f0, f1 = ({k: v[:, :-1] for k, v in at_b.items()}, {k: v[:, 1:] for k, v in at_b.items()})
     _, error = _fields(meta, data, beta_r, xs, j, 0.5 * (p0 + p1))  # the piece's vertices
     with np.errstate(all="ignore"):
         s = _roots(f0, f1, np.broadcast_to(r, p0.shape), error, meta)
